@@ -43,6 +43,8 @@ readable Python simulator, the compiled single run, the batch kernel, the contro
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -75,6 +77,54 @@ def plant_array(params: Params, kind: str = "paper") -> np.ndarray:
 JIT = {"cache": True, "error_model": "numpy"}
 #: the small hot functions are inlined into their callers (no call or reference-count cost)
 JIT_INLINE = {**JIT, "inline": "always"}
+
+
+# ---- sine and cosine --------------------------------------------------------------------------
+# Cody-Waite split of pi/2: PIO2_1 and PIO2_2 carry 33 significant bits, so ``k * PIO2_1`` and
+# ``k * PIO2_2`` are exact for |k| < 2**20 (|x| < 1.6e6 rad); the three parts sum to pi/2 within
+# 1e-37 (tests/test_model.py re-derives them with mpmath).
+PIO2_1 = 1.5707963267341256
+PIO2_2 = 6.077100506303966e-11
+PIO2_3 = 2.0222662487959506e-21
+TWO_OVER_PI = 0.6366197723675814
+# Taylor coefficients (-1)^n / m!: sine to r^17, cosine to r^18; on |r| <= pi/4 the truncation
+# error is below 1e-19
+_S = tuple((-1) ** n / math.factorial(2 * n + 1) for n in range(1, 9))
+_C = tuple((-1) ** n / math.factorial(2 * n) for n in range(1, 10))
+S1, S2, S3, S4, S5, S6, S7, S8 = _S
+C1, C2, C3, C4, C5, C6, C7, C8, C9 = _C
+
+
+@njit(**JIT_INLINE)
+def sincos(x):
+    """``(sin x, cos x)`` in plain IEEE arithmetic: reduction by ``pi/2``, Taylor polynomials.
+
+    Why not ``np.sin``: a libm call cannot be vectorized, and it is most of the cost of a model
+    evaluation.  This function has no calls and no integer conversions, so the batch kernel's
+    loop over lanes compiles to SIMD instructions, and its result is the same on every machine
+    (libm picks FMA or non-FMA code paths by CPU).  Within 2 ulp of ``np.sin``/``np.cos`` for
+    ``|x| < 1.6e6`` (tests/test_model.py).  It also accepts complex ``x`` near the real axis
+    (the quadrant comes from ``x.real`` and the polynomials are analytic), which keeps the
+    complex-step linearization exact.
+    """
+    k = np.rint(x.real * TWO_OVER_PI)
+    r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3
+    z = r * r
+    z2 = z * z
+    z4 = z2 * z2
+    # Estrin's scheme: short dependency chains (the scalar controller path is latency-bound)
+    s = r + r * z * ((S1 + S2 * z) + z2 * (S3 + S4 * z)
+                     + z4 * ((S5 + S6 * z) + z2 * (S7 + S8 * z)))
+    c = 1.0 + z * ((C1 + C2 * z) + z2 * (C3 + C4 * z)
+                   + z4 * ((C5 + C6 * z) + z2 * (C7 + C8 * z) + z4 * C9))
+    q = k - 4.0 * np.floor(0.25 * k)  # quadrant 0..3, kept in floats so that the loop vectorizes
+    sn = c if (q == 1.0 or q == 3.0) else s
+    cs = s if (q == 1.0 or q == 3.0) else c
+    if q >= 2.0:
+        sn = -sn
+    if q == 1.0 or q == 2.0:
+        cs = -cs
+    return sn, cs
 
 
 @njit(**JIT_INLINE)
@@ -177,8 +227,7 @@ def amplifier(v_command, p):
 @njit(**JIT_INLINE)
 def accelerations(theta, alpha, theta_dot, alpha_dot, voltage, p):
     """Solve ``M q'' = Q - h - dV/dq`` for ``(theta_ddot, alpha_ddot)``; ``voltage`` is applied."""
-    s = np.sin(alpha)
-    c = np.cos(alpha)
+    s, c = sincos(alpha)
     m11, m12, m22 = mass_matrix_sc(s, c, p)
     h1, h2 = bias_forces_sc(s, c, theta_dot, alpha_dot, p)
     v1, v2 = potential_forces_sc(theta, s, p)
