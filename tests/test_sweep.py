@@ -291,7 +291,7 @@ def test_resume_refuses_a_changed_definition(reference, capsys):
     (["--preset", "nope"], "unknown preset"),
     (["--scheduler", "localhost:8786"], "tcp://HOST:PORT"),
     (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler"),
-    (["--param", "kappa=-2:-1:200000", "--t-final", "100"], "--yes"),
+    (["--param", "kappa=-2:-1:2000000", "--t-final", "100"], "--yes"),
 ])
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, monkeypatch, args,
                                                         message):

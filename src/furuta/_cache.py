@@ -17,7 +17,7 @@ from pathlib import Path
 
 
 def source_hash() -> str:
-    """Hash of the package's sources that hold compiled code (those mentioning ``njit``),
+    """Hash of the package's sources that hold compiled code (``njit`` or ``@intrinsic``),
     plus the numba version; a few small files, well under 1 ms."""
     import numba
 
@@ -25,7 +25,7 @@ def source_hash() -> str:
     root = Path(__file__).parent
     for path in sorted(root.rglob("*.py")):
         text = path.read_bytes()
-        if b"njit" in text:
+        if b"njit" in text or b"@intrinsic" in text:
             h.update(str(path.relative_to(root)).encode())
             h.update(text)
     return h.hexdigest()[:16]

@@ -1,9 +1,16 @@
 """Batch simulation: many closed-loop runs in one compiled, parallel kernel.
 
-Every run executes exactly :func:`furuta.simulate.run_kernel` (the function behind a single
-``simulate`` call) with its own plant, controller, sensors, seed, sample period and length, so
-run ``i`` of a batch is bit-for-bit the run ``simulate`` would produce alone.  Only the metrics
-are kept (``N_MET`` floats = 160 bytes per run), so memory is bounded for millions of runs.
+Runs are advanced :data:`LANES` at a time by one thread (:func:`run_lanes`), in lockstep: at
+each sample every lane does the discrete part of the loop with the same function as a single
+``simulate`` call (:func:`furuta.simulate.sample_control`: sensors, supervisor, controller,
+delay, amplifier, metrics), then one loop over the lanes integrates the hold interval with
+:func:`furuta.model.rk4_step`.  That loop has no branches and no library calls (the model's
+sine and cosine are :func:`furuta.model.sincos`), so the compiler turns it into SIMD
+instructions that integrate 4 or 8 runs per instruction.  Each lane performs exactly the
+floating-point operations of the run alone, so run ``i`` of a batch is bit-for-bit the run
+``simulate`` would produce (``tests/test_batch.py``), whatever the batch, its order or its
+grouping.  Only the metrics are kept (``N_MET`` floats = 160 bytes per run), so memory is
+bounded for millions of runs.
 
 Inputs may be shared (1-D) or per run (2-D, one row per run); shared inputs are broadcast
 without copying.
@@ -13,28 +20,148 @@ from __future__ import annotations
 
 import time
 
+import numba
 import numpy as np
 from numba import njit, prange
 
+from . import controllers as ctl
+from ._tuples import row_tuple
 from .controllers import N_CTRL
-from .model import N_PLANT
-from .sensors import N_SENS, seed_rng
-from .simulate import N_MET, metrics_dict, run_kernel
+from .model import JIT, JIT_INLINE, N_PLANT, TAU_CP, TAU_CR, rk4_step
+from .sensors import FILTER0, N_SENS, N_SSTATE, seed_rng
+from .simulate import N_MET, check_divergence, metrics_dict, metrics_init, sample_control
+
+#: runs advanced together by one thread; their integration is one SIMD loop over the lanes
+LANES = 16
+
+
+@njit(**JIT_INLINE)
+def lane_plant(P, j):
+    """Plant of lane ``j`` as a tuple, from the lane-major ``(N_PLANT, LANES)`` array ``P``."""
+    return (P[0, j], P[1, j], P[2, j], P[3, j], P[4, j], P[5, j], P[6, j], P[7, j], P[8, j],
+            P[9, j], P[10, j], P[11, j], P[12, j], P[13, j], P[14, j], P[15, j], P[16, j],
+            P[17, j], P[18, j])
+
+
+@njit(**JIT_INLINE)
+def lane_plant_viscous(P, j):
+    """:func:`lane_plant` for a group without Coulomb friction: the zero Coulomb levels are
+    constants, so the friction branch of the model is removed at compile time and the lane
+    loop vectorizes (identical values: the branch is not taken either way)."""
+    return (P[0, j], P[1, j], P[2, j], P[3, j], P[4, j], P[5, j], P[6, j], P[7, j], P[8, j],
+            P[9, j], P[10, j], P[11, j], P[12, j], 0.0, 0.0, P[15, j], P[16, j],
+            P[17, j], P[18, j])
+
+
+@njit(**JIT)
+def run_lanes(runs, x0, plants, ctrls, sens, seeds, periods, counts, substeps, out):
+    """Runs ``runs`` (at most :data:`LANES`, all with the same ``substeps``) in lockstep.
+
+    Sample by sample, each lane does its discrete part (:func:`~furuta.simulate.sample_control`,
+    branchy, one lane after the other), then all lanes integrate the hold interval together:
+    the loop over lanes around :func:`~furuta.model.rk4_step` has no branches and no calls, so
+    it compiles to SIMD instructions.  Lane ``j`` performs exactly the operations of
+    :func:`~furuta.simulate.run_kernel` on run ``runs[j]``, so its metrics (``out`` rows) are
+    bit-for-bit those of the run alone; finished lanes integrate a zero-length step until the
+    slowest lane is done.
+    """
+    w = runs.shape[0]
+    sub = substeps[runs[0]]
+    TH = np.zeros(w)
+    AL = np.zeros(w)
+    TD = np.zeros(w)
+    AD = np.zeros(w)
+    V = np.zeros(w)
+    HS = np.zeros(w)
+    TT = np.zeros(w)
+    FILT = np.zeros((w, 5))
+    CST = np.zeros((w, 2))
+    STATE = np.zeros(w, dtype=np.uint64)
+    RING = np.zeros((w, N_SSTATE))
+    MET = np.zeros((w, N_MET))  # this thread's own rows: no shared reference counts
+    P = np.zeros((N_PLANT, w))
+    active = np.ones(w, dtype=np.bool_)
+    rng = np.zeros(1, dtype=np.uint64)
+    coulomb = False
+    n_max = 0
+    for j in range(w):
+        i = runs[j]
+        TH[j], AL[j], TD[j], AD[j] = x0[i, 0], x0[i, 1], x0[i, 2], x0[i, 3]
+        FILT[j, 0], FILT[j, 1], FILT[j, 2], FILT[j, 3], FILT[j, 4] = FILTER0
+        CST[j, 0], CST[j, 1] = ctl.CSTATE0
+        seed_rng(seeds[i], rng)
+        STATE[j] = rng[0]
+        P[:, j] = plants[i]
+        coulomb = coulomb or plants[i, TAU_CR] != 0.0 or plants[i, TAU_CP] != 0.0
+        metrics_init(MET[j], ctrls[i, ctl.C_CATCH])
+        n_max = max(n_max, counts[i])
+    for k in range(n_max + 1):
+        going = False
+        for j in range(w):
+            V[j] = 0.0
+            HS[j] = 0.0
+            if not active[j]:
+                continue
+            i = runs[j]
+            plant = row_tuple(plants, i, N_PLANT)
+            c = row_tuple(ctrls, i, N_CTRL)
+            s = row_tuple(sens, i, N_SENS)
+            n = counts[i]
+            filt, cstate, STATE[j], v, h, _ = sample_control(
+                k, n, TT[j], (TH[j], AL[j], TD[j], AD[j]),
+                (FILT[j, 0], FILT[j, 1], FILT[j, 2], FILT[j, 3], FILT[j, 4]),
+                (CST[j, 0], CST[j, 1]), STATE[j], plant, c, c[ctl.C_MODEL:], s, periods[i],
+                RING[j], MET[j])
+            FILT[j, 0], FILT[j, 1], FILT[j, 2], FILT[j, 3], FILT[j, 4] = filt
+            CST[j, 0], CST[j, 1] = cstate
+            if k == n:
+                active[j] = False
+                continue
+            V[j] = v
+            HS[j] = h / sub
+            TT[j] += h
+            going = True
+        if not going:
+            break
+        # the hold interval, as simulate.integrate does it, for all lanes at once
+        for _ in range(sub):
+            if coulomb:
+                for j in range(w):
+                    TH[j], AL[j], TD[j], AD[j] = rk4_step(TH[j], AL[j], TD[j], AD[j], V[j],
+                                                          HS[j], lane_plant(P, j))
+            else:
+                for j in range(w):
+                    TH[j], AL[j], TD[j], AD[j] = rk4_step(TH[j], AL[j], TD[j], AD[j], V[j],
+                                                          HS[j], lane_plant_viscous(P, j))
+        for j in range(w):
+            if active[j] and not check_divergence((TH[j], AL[j], TD[j], AD[j]), TT[j],
+                                                  MET[j]):
+                active[j] = False
+    for j in range(w):
+        out[runs[j], :] = MET[j]
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def _batch_kernel(x0, plants, ctrls, sens, seeds, periods, counts, substeps, out):
-    n_runs = x0.shape[0]
-    for i in prange(n_runs):
-        rng = np.zeros(1, dtype=np.uint64)
-        seed_rng(seeds[i], rng)
-        d1 = np.zeros(1)
-        d2 = np.zeros((1, 4))
-        d3 = np.zeros(1, dtype=np.int64)
-        met = np.zeros(N_MET)
-        run_kernel(x0[i], plants[i], ctrls[i], sens[i], periods[i], counts[i], substeps[i],
-                   rng, False, d1, d2, d1, d3, met)
-        out[i, :] = met
+def _batch_kernel(order, bounds, x0, plants, ctrls, sens, seeds, periods, counts, substeps,
+                  out):
+    for g in prange(bounds.shape[0] - 1):
+        run_lanes(order[bounds[g]:bounds[g + 1]], x0, plants, ctrls, sens, seeds, periods,
+                  counts, substeps, out)
+
+
+def lane_groups(counts: np.ndarray, substeps: np.ndarray, lanes: int = LANES
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Runs ordered by ``(substeps, length)`` and cut into groups of at most ``lanes`` with one
+    ``substeps`` each: ``(order, bounds)``, group ``g`` being ``order[bounds[g]:bounds[g+1]]``.
+    Runs of similar length share a group, so few lanes idle; the grouping never changes a
+    result."""
+    order = np.lexsort((counts, substeps)).astype(np.int64)
+    cuts = [0]
+    ss = substeps[order]
+    for a in range(1, len(order) + 1):
+        if a == len(order) or ss[a] != ss[cuts[-1]] or a - cuts[-1] == lanes:
+            cuts.append(a)
+    return order, np.asarray(cuts, dtype=np.int64)
 
 
 def _rows(a, n: int, width: int, name: str) -> np.ndarray:
@@ -74,10 +201,16 @@ def run_batch(x0, plants, ctrls, sens, *, seeds=0, rate=1000.0, t_final=10.0, su
     if np.any(rate <= 0) or np.any(t_final <= 0):
         raise ValueError("rate and t_final must be > 0")
     counts = np.rint(t_final * rate).astype(np.int64)
+    substeps = _per_run(substeps, n, np.int64, "substeps")
+    if np.any(substeps < 1):
+        raise ValueError("substeps must be >= 1")
     out = np.empty((n, N_MET))
-    _batch_kernel(x0, _rows(plants, n, N_PLANT, "plants"), _rows(ctrls, n, N_CTRL, "ctrls"),
-                  _rows(sens, n, N_SENS, "sens"), _per_run(seeds, n, np.uint64, "seeds"),
-                  1.0 / rate, counts, _per_run(substeps, n, np.int64, "substeps"), out)
+    if n == 0:
+        return out
+    order, bounds = lane_groups(counts, substeps)
+    _batch_kernel(order, bounds, x0, _rows(plants, n, N_PLANT, "plants"),
+                  _rows(ctrls, n, N_CTRL, "ctrls"), _rows(sens, n, N_SENS, "sens"),
+                  _per_run(seeds, n, np.uint64, "seeds"), 1.0 / rate, counts, substeps, out)
     return out
 
 
@@ -114,8 +247,19 @@ def bench_batch(*, quick: bool = False, say=print) -> dict:
         best = min(best, time.perf_counter() - t0)
     steps = n_runs * t_final * 1000
     sps = steps / best
+    threads = numba.get_num_threads()
     say(f"batch: {n_runs} runs x {t_final:g} s at 1 kHz in {best:.2f} s = {sps:.3g} closed-loop "
-        f"RK4 steps/s (first call {compile_s:.2f} s); {N_MET * 8} bytes of metrics per run")
+        f"RK4 steps/s on {threads} threads (first call {compile_s:.2f} s); {N_MET * 8} bytes of "
+        "metrics per run")
+    numba.set_num_threads(1)
+    try:
+        t0 = time.perf_counter()
+        run_batch(x0[: n_runs // 4], p, c, s, t_final=t_final)
+        one = steps / 4 / (time.perf_counter() - t0)
+    finally:
+        numba.set_num_threads(threads)
+    say(f"batch on one thread: {one:.3g} steps/s ({LANES} runs per SIMD group); "
+        f"{threads} threads are {sps / one:.2f}x faster")
     acc = _step_accuracy(x0[:256], p, c, s, t_final)
     say(f"one RK4 step per sample vs 8: catch times differ by at most {acc['max_dcatch_s']:.3g} s"
         f" over {acc['runs']} runs, balanced verdicts agree in {acc['same_verdict']:.1%}, "
@@ -125,6 +269,7 @@ def bench_batch(*, quick: bool = False, say=print) -> dict:
     say(f"plain NumPy loop: {numpy_sps:.3g} steps/s (batch is {sps / numpy_sps:.0f}x faster); "
         f"solve_ivp per sample: {scipy_sps:.3g} steps/s ({sps / scipy_sps:.0f}x)")
     return {"batch_steps_per_s": sps, "batch_runs": n_runs, "batch_first_call_s": compile_s,
+            "batch_threads": threads, "batch_steps_per_s_one_thread": one,
             "batch_bytes_per_run": N_MET * 8, "numpy_steps_per_s": numpy_sps,
             "scipy_steps_per_s": scipy_sps, "speedup_vs_numpy": sps / numpy_sps,
             "speedup_vs_scipy": sps / scipy_sps}

@@ -152,16 +152,11 @@ def check_divergence(x, t, met):
 
 
 @njit(**JIT_INLINE)
-def closed_loop_sample(k, n, t, x, filt, cstate, state, plant, c, pm, s, T, ring, met,
-                       substeps):
-    """Everything that happens at sample ``k`` of ``n`` of one run, at time ``t``.
-
-    Measure (:func:`~furuta.sensors.sense`), control (:func:`~furuta.controllers.supervise`),
-    next hold length, delay and amplifier (:func:`actuate`), metrics, then -- except at the
-    final sample ``k == n`` -- integrate the hold interval (:func:`integrate`) and check for
-    divergence.  Returns the new ``(t, x, filt, cstate, state)``, the applied voltage and mode
-    of this sample, and whether the run goes on.
-    """
+def sample_control(k, n, t, x, filt, cstate, state, plant, c, pm, s, T, ring, met):
+    """The discrete part of sample ``k`` of ``n`` at time ``t``: measure, control, hold length,
+    delay and amplifier, metrics.  Returns ``(filt, cstate, state, v, h, mode)``: the new
+    filter, controller and generator states, the applied voltage, the hold length (0 at the
+    final sample) and the mode."""
     y, filt, state = sense(x, s, filt, state, T)
     v_cmd, mode, cstate = ctl.supervise(c, pm, cstate, t, y)
     h = 0.0
@@ -169,6 +164,21 @@ def closed_loop_sample(k, n, t, x, filt, cstate, state, plant, c, pm, s, T, ring
         h, state = period_next(T, s, state)
     v = actuate(v_cmd, k, s, ring, plant)
     metrics_update(met, t, x, v, mode, h)
+    return filt, cstate, state, v, h, mode
+
+
+@njit(**JIT_INLINE)
+def closed_loop_sample(k, n, t, x, filt, cstate, state, plant, c, pm, s, T, ring, met,
+                       substeps):
+    """Everything that happens at sample ``k`` of ``n`` of one run, at time ``t``.
+
+    :func:`sample_control` (measure, control, hold length, delay, amplifier, metrics), then --
+    except at the final sample ``k == n`` -- integrate the hold interval (:func:`integrate`)
+    and check for divergence.  Returns the new ``(t, x, filt, cstate, state)``, the applied
+    voltage and mode of this sample, and whether the run goes on.
+    """
+    filt, cstate, state, v, h, mode = sample_control(k, n, t, x, filt, cstate, state, plant, c,
+                                                     pm, s, T, ring, met)
     if k == n:
         return t, x, filt, cstate, state, v, mode, False
     x_new = integrate(x, v, h, substeps, plant)
