@@ -114,6 +114,9 @@ def test_lane_groups_cover_every_run_once_with_one_substep_count_each():
     for g in range(len(bounds) - 1):
         grp = order[bounds[g]:bounds[g + 1]]
         assert 1 <= len(grp) <= 4 and len(set(sub[grp])) == 1
+    for s in set(sub):  # longest runs first, so the threads finish together
+        c = counts[order][sub[order] == s]
+        assert np.all(np.diff(c) <= 0)
 
 
 # ---- batch == single run, bit for bit ---------------------------------------------------------

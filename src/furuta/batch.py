@@ -142,20 +142,24 @@ def run_lanes(runs, x0, plants, ctrls, sens, seeds, periods, counts, substeps, o
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def _batch_kernel(order, bounds, x0, plants, ctrls, sens, seeds, periods, counts, substeps,
-                  out):
-    for g in prange(bounds.shape[0] - 1):
-        run_lanes(order[bounds[g]:bounds[g + 1]], x0, plants, ctrls, sens, seeds, periods,
-                  counts, substeps, out)
+def _batch_kernel(order, bounds, n_threads, x0, plants, ctrls, sens, seeds, periods, counts,
+                  substeps, out):
+    # thread t takes groups t, t + n_threads, ...: with the groups longest first
+    # (lane_groups) every thread gets a similar mix of long and short runs
+    n_groups = bounds.shape[0] - 1
+    for t in prange(n_threads):
+        for g in range(t, n_groups, n_threads):
+            run_lanes(order[bounds[g]:bounds[g + 1]], x0, plants, ctrls, sens, seeds, periods,
+                      counts, substeps, out)
 
 
 def lane_groups(counts: np.ndarray, substeps: np.ndarray, lanes: int = LANES
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Runs ordered by ``(substeps, length)`` and cut into groups of at most ``lanes`` with one
-    ``substeps`` each: ``(order, bounds)``, group ``g`` being ``order[bounds[g]:bounds[g+1]]``.
-    Runs of similar length share a group, so few lanes idle; the grouping never changes a
-    result."""
-    order = np.lexsort((counts, substeps)).astype(np.int64)
+    """Runs ordered by ``substeps`` and decreasing length and cut into groups of at most
+    ``lanes`` with one ``substeps`` each: ``(order, bounds)``, group ``g`` being
+    ``order[bounds[g]:bounds[g+1]]``.  Runs of similar length share a group, so few lanes idle;
+    the grouping never changes a result."""
+    order = np.lexsort((-counts, substeps)).astype(np.int64)
     cuts = [0]
     ss = substeps[order]
     for a in range(1, len(order) + 1):
@@ -208,9 +212,10 @@ def run_batch(x0, plants, ctrls, sens, *, seeds=0, rate=1000.0, t_final=10.0, su
     if n == 0:
         return out
     order, bounds = lane_groups(counts, substeps)
-    _batch_kernel(order, bounds, x0, _rows(plants, n, N_PLANT, "plants"),
-                  _rows(ctrls, n, N_CTRL, "ctrls"), _rows(sens, n, N_SENS, "sens"),
-                  _per_run(seeds, n, np.uint64, "seeds"), 1.0 / rate, counts, substeps, out)
+    _batch_kernel(order, bounds, numba.get_num_threads(), x0,
+                  _rows(plants, n, N_PLANT, "plants"), _rows(ctrls, n, N_CTRL, "ctrls"),
+                  _rows(sens, n, N_SENS, "sens"), _per_run(seeds, n, np.uint64, "seeds"),
+                  1.0 / rate, counts, substeps, out)
     return out
 
 
