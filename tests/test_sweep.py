@@ -20,6 +20,7 @@ from furuta import controllers as ctl
 from furuta.batch import metrics_table
 from furuta.cli import main
 from furuta.model import plant_array
+from furuta.sensors import Sensors
 from furuta.sweep import (
     CHUNK_DIR,
     GridDim,
@@ -84,6 +85,8 @@ def test_names_cover_gains_states_plant_parameters_and_rate():
     assert {kind_of(n) for n in ("alpha0", "theta0", "alpha_dot0", "theta_dot0")} == {"x0"}
     assert {kind_of(n) for n in ("Mp", "Lp", "Dr", "Dp", "v_max", "tau_cp")} == {"plant"}
     assert kind_of("rate") == "rate" and kind_of("mc_Rm") == "mc"
+    assert {kind_of(n) for n in ("counts", "filter", "wc_alpha", "delay", "noise_alpha",
+                                 "jitter")} == {"sensor"}
     with pytest.raises(SweepError):
         kind_of("mc_kappa")
 
@@ -154,6 +157,28 @@ def test_swept_plant_changes_the_plant_only_and_runs_equal_single_simulations():
             rate=inputs["rate"][i])
         if inputs["Mp"][i] != nominal.Mp:
             assert rows[i] != matched.metrics  # the controller really kept the nominal model
+
+
+def test_swept_sensors_change_the_sensors_only_and_runs_equal_single_simulations(tmp_path):
+    """Command delay on a grid and pendulum angle noise sampled: each row is bit for bit
+    ``simulate`` with those sensors and the run's seed."""
+    out = tmp_path / "sens"
+    assert main(["sweep", "--param", "delay=0:3:2", "--sample",
+                 "noise_alpha=0:0.002", "--samples", "2", "--t-final", "9", "--x0",
+                 "0", "0.1", "0", "0", "--quiet", "--out", str(out)]) == 0
+    t = table(out).to_pandas()
+    assert t["delay"].tolist() == [0.0, 0.0, 3.0, 3.0]
+    for i in (0, 3):
+        r = simulate(sensors=Sensors(delay=int(t["delay"][i]),
+                                     noise_alpha=float(t["noise_alpha"][i])),
+                     seed=int(t["seed"][i]), x0=(0.0, 0.1, 0.0, 0.0), t_final=9.0)
+        assert r.metrics["caught_at"] == (None if np.isnan(t["caught_at"][i])
+                                          else t["caught_at"][i])
+        assert r.metrics["max_abs_theta"] == t["max_abs_theta"][i]
+        assert r.metrics["final_state"] == [t[c][i] for c in ("final_theta", "final_alpha",
+                                                              "final_theta_dot",
+                                                              "final_alpha_dot")]
+    assert len(set(t["max_abs_theta"])) == 4  # every run differs: the inputs were used
 
 
 def test_lqr_region_of_attraction_is_point_symmetric_about_upright(tmp_path):
@@ -292,6 +317,10 @@ def test_resume_refuses_a_changed_definition(reference, capsys):
     (["--scheduler", "localhost:8786"], "tcp://HOST:PORT"),
     (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler"),
     (["--param", "kappa=-2:-1:2000000", "--t-final", "100"], "--yes"),
+    (["--param", "delay=0:1:3"], "whole numbers"),
+    (["--sample", "counts=0:2048", "--samples", "2"], "not --sample"),
+    (["--param", "jitter=0:0.6:3"], "jitter must be < 0.5"),
+    (["--param", "delay=0:40:2"], "delay must be 0..32"),
 ])
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, monkeypatch, args,
                                                         message):

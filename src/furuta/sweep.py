@@ -45,7 +45,7 @@ from numba import njit
 from .model import JIT
 from .params import FIELDS
 from .registry import CONTROLLERS, DEFAULT_GAINS
-from .sensors import rng_uniform, seed_rng
+from .sensors import SensorError, Sensors, rng_uniform, seed_rng
 
 # ---- what can be swept ---------------------------------------------------------------------------
 #: controller gains, in the units of :data:`furuta.registry.DEFAULT_GAINS` (arm_limit in rad)
@@ -56,6 +56,10 @@ X0_NAMES: tuple[str, ...] = ("theta0", "alpha0", "theta_dot0", "alpha_dot0")
 PLANT_NAMES: tuple[str, ...] = FIELDS
 #: ``mc_<param>``: relative deviation of a plant parameter in percent of its base value
 MC_PREFIX = "mc_"
+#: sensor and actuator settings (:class:`furuta.sensors.Sensors` fields); ``counts`` and
+#: ``delay`` take whole numbers, ``filter`` 0 or 1
+SENSOR_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Sensors))
+SENSOR_INTEGERS = ("counts", "delay", "filter")
 #: parameters perturbed by ``--mc PCT``
 MC_DEFAULT: tuple[str, ...] = ("Mp", "Lp", "Lr", "Jp", "Jr", "Rm", "kt", "km", "Dr", "Dp")
 
@@ -71,24 +75,37 @@ class SweepError(ValueError):
 
 
 def kind_of(name: str) -> str:
-    """``"gain"``, ``"x0"``, ``"plant"``, ``"mc"`` or ``"rate"``; unknown names raise."""
+    """``"gain"``, ``"x0"``, ``"plant"``, ``"sensor"``, ``"mc"`` or ``"rate"``; unknown names
+    raise."""
     if name in GAIN_NAMES:
         return "gain"
     if name in X0_NAMES:
         return "x0"
     if name in PLANT_NAMES:
         return "plant"
+    if name in SENSOR_NAMES:
+        return "sensor"
     if name == "rate":
         return "rate"
     if name.startswith(MC_PREFIX) and name[len(MC_PREFIX):] in PLANT_NAMES:
         return "mc"
-    known = [*GAIN_NAMES, *X0_NAMES, *PLANT_NAMES, "rate", *(MC_PREFIX + p for p in PLANT_NAMES)]
+    known = [*GAIN_NAMES, *X0_NAMES, *PLANT_NAMES, *SENSOR_NAMES, "rate",
+             *(MC_PREFIX + p for p in PLANT_NAMES)]
     near = difflib.get_close_matches(name, known, n=1)
     hint = f" (did you mean {near[0]}?)" if near else ""
     raise SweepError(
         f"unknown sweep parameter {name!r}{hint}; sweepable: gains {', '.join(GAIN_NAMES)}; "
         f"initial state {', '.join(X0_NAMES)}; any plant parameter ({', '.join(PLANT_NAMES)}); "
-        f"rate; mc_<plant parameter> (percent)")
+        f"sensors ({', '.join(SENSOR_NAMES)}); rate; mc_<plant parameter> (percent)")
+
+
+def sensor_value(name: str, v: float):
+    """A swept number as the :class:`~furuta.sensors.Sensors` field ``name`` takes it."""
+    if name not in SENSOR_INTEGERS:
+        return float(v)
+    if not float(v).is_integer():
+        raise SweepError(f"{name}={v:g}: {name} takes whole numbers")
+    return bool(v) if name == "filter" else int(v)
 
 
 # ---- parsing -------------------------------------------------------------------------------------
@@ -234,6 +251,7 @@ class _Prepared:
             params, sensors = apply_fidelity(nominal, defn["fidelity"], **dict(defn["sets"]))
         self.params = params
         self.plant_row = plant_array(params, defn["plant"])
+        self.sensors = sensors
         self.sens_row = sensors.pack()
         self.pm = ctl.controller_model(plant_array(nominal, defn["controller_plant"]),
                                        defn["compensate_damping"])
@@ -276,6 +294,11 @@ class _Prepared:
         swing = None if self.name == "lqr" else sup.swing
         return dataclasses.replace(sup, swing=swing, balance=lqr).pack(self.pm)
 
+    def sensor_row(self, changes: dict) -> np.ndarray:
+        """The packed sensors of the definition with the fields ``changes`` replaced."""
+        fields = {k: sensor_value(k, v) for k, v in changes.items()}
+        return dataclasses.replace(self.sensors, **fields).pack()
+
     def controller_row(self, gains: dict) -> np.ndarray:
         """The packed controller for the base gains updated with ``gains``."""
         g = {**self.gains, **gains}
@@ -307,6 +330,7 @@ class _Prepared:
         plants = self.plant_row
         rate: float | np.ndarray = float(d["rate"])
         gain_cols: dict[str, np.ndarray] = {}
+        sens_cols: dict[str, np.ndarray] = {}
         derived: dict[str, np.ndarray] = {}
         for name, v in inputs.items():
             kind = kind_of(name)
@@ -316,6 +340,8 @@ class _Prepared:
                 rate = v
             elif kind == "gain":
                 gain_cols[name] = v
+            elif kind == "sensor":
+                sens_cols[name] = v
             else:
                 if plants.ndim == 1:
                     plants = np.tile(plants, (n, 1))
@@ -325,20 +351,27 @@ class _Prepared:
                 plants[:, col] = value
                 if kind == "mc":
                     derived[field] = value
-        if gain_cols:
-            names = list(gain_cols)
-            table = np.column_stack([gain_cols[k] for k in names])
-            rows: dict[tuple, np.ndarray] = {}
-            ctrls = np.empty((n, self.base_ctrl.shape[0]))
-            for i in range(n):
-                key = tuple(table[i].tolist())
-                if key not in rows:
-                    rows[key] = self.controller_row(dict(zip(names, key, strict=True)))
-                ctrls[i] = rows[key]
-        else:
-            ctrls = self.base_ctrl
+        ctrls = _rows_of(gain_cols, n, self.controller_row, self.base_ctrl)
+        sens = _rows_of(sens_cols, n, self.sensor_row, self.sens_row)
         seeds = run_keys(d["seed"], np.arange(first, stop), 0)
-        return (x0, plants, ctrls, seeds, rate), inputs, derived
+        return (x0, plants, ctrls, sens, seeds, rate), inputs, derived
+
+
+def _rows_of(cols: dict[str, np.ndarray], n: int, build, base: np.ndarray) -> np.ndarray:
+    """One packed row per run from the swept columns ``cols`` (``build(changes)`` makes a row,
+    once per distinct combination), or the shared ``base`` row when nothing is swept."""
+    if not cols:
+        return base
+    names = list(cols)
+    table = np.column_stack([cols[k] for k in names])
+    rows: dict[tuple, np.ndarray] = {}
+    out = np.empty((n, base.shape[0]))
+    for i in range(n):
+        key = tuple(table[i].tolist())
+        if key not in rows:
+            rows[key] = build(dict(zip(names, key, strict=True)))
+        out[i] = rows[key]
+    return out
 
 
 @lru_cache(maxsize=4)
@@ -360,10 +393,10 @@ def compute_chunk(defn_json: str, k: int) -> np.ndarray:
                            f"furuta {defn['furuta_version']}")
     prep = _prepared(defn_json)
     first, stop = chunk_range(defn, k)
-    (x0, plants, ctrls, seeds, rate), _, _ = prep.arrays(first, stop)
+    (x0, plants, ctrls, sens, seeds, rate), _, _ = prep.arrays(first, stop)
     with _KERNEL_LOCK, warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return run_batch(x0, plants, ctrls, prep.sens_row, seeds=seeds, rate=rate,
+        return run_batch(x0, plants, ctrls, sens, seeds=seeds, rate=rate,
                          t_final=defn["t_final"], substeps=defn["substeps"])
 
 
@@ -482,6 +515,20 @@ def _check_values(defn: dict) -> None:
                         prep.params.with_(**{field: value})
                     except ParameterError as exc:
                         raise SweepError(f"{name}={v:g}: {exc}") from None
+        elif kind == "sensor":
+            if name in SENSOR_INTEGERS:
+                if "n" not in dim:
+                    raise SweepError(f"{name} takes whole numbers: sweep it with --param "
+                                     f"{name}=START:STOP:N, not --sample")
+                grid = np.linspace(dim["start"], dim["stop"], dim["n"])
+                bad = grid[grid != np.round(grid)]
+                if bad.size:
+                    raise SweepError(f"{name}={bad[0]:g}: {name} takes whole numbers")
+            for v in values:
+                try:
+                    prep.sensor_row({name: v})
+                except SensorError as exc:
+                    raise SweepError(f"{name}={v:g}: {exc}") from None
         elif kind == "gain":
             rows = []
             for v in values:
@@ -591,16 +638,17 @@ def calibrate(defn: dict) -> float:
     t_probe = min(defn["t_final"], 1.0)
     prep = _prepared(canonical(defn))
     n = min(64, n_runs(defn))
-    (x0, plants, ctrls, seeds, rate), _, _ = prep.arrays(0, n)
+    (x0, plants, ctrls, sens, seeds, rate), _, _ = prep.arrays(0, n)
     kw = {"seeds": seeds, "rate": rate, "substeps": defn["substeps"]}
     run_batch(x0[:1], plants if plants.ndim == 1 else plants[:1],
-              ctrls if ctrls.ndim == 1 else ctrls[:1], prep.sens_row, seeds=seeds[:1],
+              ctrls if ctrls.ndim == 1 else ctrls[:1], sens if sens.ndim == 1 else sens[:1],
+              seeds=seeds[:1],
               rate=rate if np.ndim(rate) == 0 else rate[:1], t_final=0.01,
               substeps=defn["substeps"])  # compile or load the cached kernel
     best = float("inf")
     for _ in range(2):
         t0 = time.perf_counter()
-        run_batch(x0, plants, ctrls, prep.sens_row, t_final=t_probe, **kw)
+        run_batch(x0, plants, ctrls, sens, t_final=t_probe, **kw)
         best = min(best, time.perf_counter() - t0)
     steps = n * t_probe * (np.mean(rate) if np.ndim(rate) else rate) * defn["substeps"]
     return steps / max(best, 1e-9)
@@ -702,7 +750,7 @@ def chunk_table(prep: _Prepared, defn: dict, k: int, met: np.ndarray):
     from .batch import metrics_table
 
     first, stop = chunk_range(defn, k)
-    (x0, _, _, seeds, rate), inputs, derived = prep.arrays(first, stop)
+    (x0, _, _, _, seeds, rate), inputs, derived = prep.arrays(first, stop)
     cols: dict[str, object] = {"run": pa.array(np.arange(first, stop, dtype=np.int64)),
                                "seed": pa.array(seeds)}
     for name, v in inputs.items():
