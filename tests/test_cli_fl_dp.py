@@ -26,3 +26,24 @@ def test_fl_dp_rejects_negative_values(capsys):
     assert main(["simulate", "--fl-dp", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--fl-dp" in err[0]
+
+
+def test_sweep_honours_fl_dp_like_simulate(tmp_path, capsys):
+    """A one-run sweep with --fl-dp gives the metrics of ``furuta simulate`` with the same
+    options (the flag used to be accepted by the sweep and ignored)."""
+    import pyarrow.parquet as pq
+
+    base = ["--set", "Dp=5e-5", "--t-final", "10"]
+    single = _metrics(capsys, *ROBUST, "--t-final", "10")
+    rows = {}
+    for name, extra in (("robust", ROBUST), ("default", [])):
+        out = tmp_path / name
+        assert main(["sweep", *base, *extra, "--param", "alpha0=0.1:0.1:1", "--quiet",
+                     "--out", str(out)]) == 0
+        rows[name] = pq.read_table(out / "runs.parquet").to_pylist()[0]
+    capsys.readouterr()
+    assert rows["robust"]["balanced"] and not rows["default"]["balanced"]
+    assert rows["robust"]["caught_at"] == single["caught_at"]
+    assert rows["robust"]["max_abs_theta"] == single["max_abs_theta"]
+    assert main(["sweep", "--fl-dp", "-1", "--out", str(tmp_path / "bad")]) == 2
+    assert "--fl-dp" in capsys.readouterr().err

@@ -253,8 +253,12 @@ class _Prepared:
         self.plant_row = plant_array(params, defn["plant"])
         self.sensors = sensors
         self.sens_row = sensors.pack()
-        self.pm = ctl.controller_model(plant_array(nominal, defn["controller_plant"]),
-                                       defn["compensate_damping"])
+        # --fl-dp: the controller's model gets that pendulum damping and cancels it (the CLI's
+        # controller_nominal); absent from definitions made without it
+        fl_dp = defn.get("fl_dp")
+        model = nominal if fl_dp is None else nominal.with_(Dp=fl_dp)
+        self.pm = ctl.controller_model(plant_array(model, defn["controller_plant"]),
+                                       defn["compensate_damping"] or fl_dp is not None)
         gains = dict(defn["gains"])
         self.lqr_q = tuple(gains.pop("lqr_q", ctl.DEFAULT_Q))
         self.gains = gains
@@ -404,7 +408,8 @@ def compute_chunk(defn_json: str, k: int) -> np.ndarray:
 def make_definition(*, controller: str = "tecs+lqr", plant: str = "paper",
                     preset: str = "qube-servo-2", sets=(), fidelity: str = "ideal",
                     rate: float = 1000.0, substeps: int = 1, controller_plant: str = "paper",
-                    compensate_damping: bool = False, gains: dict | None = None,
+                    compensate_damping: bool = False, fl_dp: float | None = None,
+                    gains: dict | None = None,
                     x0=(0.0, 0.1, 0.0, 0.0), t_final: float = 10.0,
                     grid: list[GridDim] = (), sample: list[SampleDim] = (),
                     samples: int | None = None, seed: int = 0, mc: float | None = None,
@@ -423,6 +428,8 @@ def make_definition(*, controller: str = "tecs+lqr", plant: str = "paper",
         raise SweepError("--t-final must be > 0")
     if int(seed) < 0:
         raise SweepError(f"--seed must be >= 0, got {seed}")
+    if fl_dp is not None and not (math.isfinite(fl_dp) and fl_dp >= 0):
+        raise SweepError(f"--fl-dp must be >= 0, got {fl_dp:g}")
     sample = list(sample)
     if mc is not None:
         if not 0 < mc < 100:
@@ -459,6 +466,8 @@ def make_definition(*, controller: str = "tecs+lqr", plant: str = "paper",
         "sample": [dataclasses.asdict(s) for s in sample],
         "samples": int(samples or 1), "seed": int(seed), "mc": mc,
     }
+    if fl_dp is not None:
+        defn["fl_dp"] = float(fl_dp)
     runs = n_runs(defn)
     defn["chunk_size"] = int(chunk_size) if chunk_size else auto_chunk_size(
         runs, t_final * max_rate(defn))
@@ -1052,6 +1061,7 @@ def definition_from_args(args) -> dict:
             controller=args.controller, plant=args.plant, preset=args.preset, sets=sets,
             fidelity=args.fidelity, rate=effective_rate(args), substeps=args.substeps,
             controller_plant=args.controller_plant, compensate_damping=args.compensate_damping,
+            fl_dp=getattr(args, "fl_dp", None),
             gains={k: v for k, v in controller_gains(args).items() if v is not None}, x0=x0,
             t_final=args.t_final, grid=[parse_grid(s) for s in args.param],
             sample=[parse_sample(s) for s in args.sample], samples=args.samples,
