@@ -47,3 +47,22 @@ def test_sweep_honours_fl_dp_like_simulate(tmp_path, capsys):
     assert rows["robust"]["max_abs_theta"] == single["max_abs_theta"]
     assert main(["sweep", "--fl-dp", "-1", "--out", str(tmp_path / "bad")]) == 2
     assert "--fl-dp" in capsys.readouterr().err
+
+
+def test_fl_dp_is_sweepable_and_each_value_is_the_simulate_run(tmp_path, capsys):
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "dp"
+    gains = [a for a in ROBUST if a not in ("--fl-dp", "1.5e-3")]
+    assert main(["sweep", "--set", "Dp=5e-5", *gains, "--param", "fl_dp=0:1.5e-3:2",
+                 "--quiet", "--out", str(out)]) == 0
+    rows = pq.read_table(out / "runs.parquet").to_pylist()
+    capsys.readouterr()
+    for row, dp in zip(rows, ("0", "1.5e-3"), strict=True):
+        single = _metrics(capsys, *gains, "--fl-dp", dp, "--t-final", "10")
+        assert row["fl_dp"] == float(dp)
+        assert (row["caught_at"], row["max_abs_theta"], row["balanced"]) == (
+            single["caught_at"], single["max_abs_theta"], single["balanced"])
+    assert rows[1]["balanced"] and not rows[0]["balanced"]
+    assert main(["sweep", "--param", "fl_dp=-1:0:2", "--out", str(tmp_path / "bad")]) == 2
+    assert "fl_dp" in capsys.readouterr().err

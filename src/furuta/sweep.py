@@ -50,6 +50,9 @@ from .sensors import SensorError, Sensors, rng_uniform, seed_rng
 # ---- what can be swept ---------------------------------------------------------------------------
 #: controller gains, in the units of :data:`furuta.registry.DEFAULT_GAINS` (arm_limit in rad)
 GAIN_NAMES: tuple[str, ...] = tuple(DEFAULT_GAINS)
+#: the controller's model: ``fl_dp`` is ``--fl-dp`` (the pendulum damping its linearization
+#: cancels); swept like a gain, each value designs the controller (and its LQR) on that model
+MODEL_NAMES: tuple[str, ...] = ("fl_dp",)
 #: initial state components, x0 = [theta0, alpha0, theta_dot0, alpha_dot0]
 X0_NAMES: tuple[str, ...] = ("theta0", "alpha0", "theta_dot0", "alpha_dot0")
 #: plant parameters (the plant changes, the controller keeps the nominal model)
@@ -77,7 +80,7 @@ class SweepError(ValueError):
 def kind_of(name: str) -> str:
     """``"gain"``, ``"x0"``, ``"plant"``, ``"sensor"``, ``"mc"`` or ``"rate"``; unknown names
     raise."""
-    if name in GAIN_NAMES:
+    if name in GAIN_NAMES or name in MODEL_NAMES:
         return "gain"
     if name in X0_NAMES:
         return "x0"
@@ -89,12 +92,13 @@ def kind_of(name: str) -> str:
         return "rate"
     if name.startswith(MC_PREFIX) and name[len(MC_PREFIX):] in PLANT_NAMES:
         return "mc"
-    known = [*GAIN_NAMES, *X0_NAMES, *PLANT_NAMES, *SENSOR_NAMES, "rate",
+    known = [*GAIN_NAMES, *MODEL_NAMES, *X0_NAMES, *PLANT_NAMES, *SENSOR_NAMES, "rate",
              *(MC_PREFIX + p for p in PLANT_NAMES)]
     near = difflib.get_close_matches(name, known, n=1)
     hint = f" (did you mean {near[0]}?)" if near else ""
     raise SweepError(
-        f"unknown sweep parameter {name!r}{hint}; sweepable: gains {', '.join(GAIN_NAMES)}; "
+        f"unknown sweep parameter {name!r}{hint}; sweepable: gains {', '.join(GAIN_NAMES)}, "
+        f"{', '.join(MODEL_NAMES)}; "
         f"initial state {', '.join(X0_NAMES)}; any plant parameter ({', '.join(PLANT_NAMES)}); "
         f"sensors ({', '.join(SENSOR_NAMES)}); rate; mc_<plant parameter> (percent)")
 
@@ -253,12 +257,8 @@ class _Prepared:
         self.plant_row = plant_array(params, defn["plant"])
         self.sensors = sensors
         self.sens_row = sensors.pack()
-        # --fl-dp: the controller's model gets that pendulum damping and cancels it (the CLI's
-        # controller_nominal); absent from definitions made without it
-        fl_dp = defn.get("fl_dp")
-        model = nominal if fl_dp is None else nominal.with_(Dp=fl_dp)
-        self.pm = ctl.controller_model(plant_array(model, defn["controller_plant"]),
-                                       defn["compensate_damping"] or fl_dp is not None)
+        self.nominal = nominal  # the controller's parameters (before --fl-dp)
+        self.pm = self.model_for(defn.get("fl_dp"))
         gains = dict(defn["gains"])
         self.lqr_q = tuple(gains.pop("lqr_q", ctl.DEFAULT_Q))
         self.gains = gains
@@ -277,6 +277,16 @@ class _Prepared:
             if not np.array_equal(self._build_fast(base), self._build_registry(base)):
                 self.fast_swing = None
         self.base_ctrl = self.controller_row(self.gains)
+
+    def model_for(self, fl_dp: float | None) -> np.ndarray:
+        """The controller's model array; with ``fl_dp`` (``--fl-dp``) it has that pendulum
+        damping and cancels its damping, as :func:`furuta.cli.controller_nominal` does."""
+        from . import controllers as ctl
+        from .model import plant_array
+
+        model = self.nominal if fl_dp is None else self.nominal.with_(Dp=fl_dp)
+        return ctl.controller_model(plant_array(model, self.defn["controller_plant"]),
+                                    self.defn["compensate_damping"] or fl_dp is not None)
 
     def _build_registry(self, gains: dict) -> np.ndarray:
         from .registry import build_controller
@@ -304,8 +314,17 @@ class _Prepared:
         return dataclasses.replace(self.sensors, **fields).pack()
 
     def controller_row(self, gains: dict) -> np.ndarray:
-        """The packed controller for the base gains updated with ``gains``."""
+        """The packed controller for the base gains updated with ``gains`` (which may hold a
+        swept ``fl_dp``: then everything is designed on that model)."""
         g = {**self.gains, **gains}
+        if "fl_dp" in g:
+            from .registry import build_controller
+
+            fl_dp = g.pop("fl_dp")
+            if not fl_dp >= 0:
+                raise ValueError(f"fl_dp must be >= 0, got {fl_dp:g}")
+            pm = self.model_for(fl_dp)
+            return build_controller(self.name, pm, lqr_q=self.lqr_q, **g).pack(pm)
         return self._build_fast(g) if self.fast_swing else self._build_registry(g)
 
     # -- inputs of a range of runs --------------------------------------------------------------
