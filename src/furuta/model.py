@@ -82,7 +82,7 @@ JIT_INLINE = {**JIT, "inline": "always"}
 # ---- sine and cosine --------------------------------------------------------------------------
 # Cody-Waite split of pi/2: PIO2_1 and PIO2_2 carry 33 significant bits, so ``k * PIO2_1`` and
 # ``k * PIO2_2`` are exact for |k| < 2**20 (|x| < 1.6e6 rad); the three parts sum to pi/2 within
-# 1e-37 (tests/test_model.py re-derives them with mpmath).
+# 1e-37 (tests/test_batch.py re-derives them with mpmath).
 PIO2_1 = 1.5707963267341256
 PIO2_2 = 6.077100506303966e-11
 PIO2_3 = 2.0222662487959506e-21
@@ -103,7 +103,7 @@ def sincos(x):
     evaluation.  This function has no calls and no integer conversions, so the batch kernel's
     loop over lanes compiles to SIMD instructions, and its result is the same on every machine
     (libm picks FMA or non-FMA code paths by CPU).  Within 2 ulp of ``np.sin``/``np.cos`` for
-    ``|x| < 1.6e6`` (tests/test_model.py).  It also accepts complex ``x`` near the real axis
+    ``|x| < 1.6e6`` (tests/test_batch.py).  It also accepts complex ``x`` near the real axis
     (the quadrant comes from ``x.real`` and the polynomials are analytic), which keeps the
     complex-step linearization exact.
     """
@@ -112,7 +112,7 @@ def sincos(x):
     z = r * r
     z2 = z * z
     z4 = z2 * z2
-    # Estrin's scheme: short dependency chains (the scalar controller path is latency-bound)
+    # Estrin's scheme: short dependency chains (the scalar single-run path is latency-bound)
     s = r + r * z * ((S1 + S2 * z) + z2 * (S3 + S4 * z)
                      + z4 * ((S5 + S6 * z) + z2 * (S7 + S8 * z)))
     c = 1.0 + z * ((C1 + C2 * z) + z2 * (C3 + C4 * z)
