@@ -19,7 +19,6 @@ from furuta.batch import (
     LANES,
     lane_groups,
     lane_plant,
-    lane_plant_viscous,
     metrics_table,
     run_batch,
 )
@@ -99,8 +98,8 @@ def test_row_tuple_and_lane_plant_read_the_right_entries():
     assert _first_five(a[:, ::2], 1) == tuple(a[1, ::2][:5])  # strided columns
     P = np.arange(m.N_PLANT * LANES, dtype=float).reshape(m.N_PLANT, LANES)
     for j in (0, 7, LANES - 1):
-        assert lane_plant(P, j) == tuple(P[:, j])
-        visc = np.array(lane_plant_viscous(P, j))
+        assert lane_plant(P, j, P[m.TAU_CR, j], P[m.TAU_CP, j]) == tuple(P[:, j])
+        visc = np.array(lane_plant(P, j, 0.0, 0.0))
         assert visc[m.TAU_CR] == visc[m.TAU_CP] == 0.0
         keep = [i for i in range(m.N_PLANT) if i not in (m.TAU_CR, m.TAU_CP)]
         assert np.array_equal(visc[keep], P[keep, j])

@@ -33,23 +33,17 @@ from .simulate import N_MET, check_divergence, metrics_dict, metrics_init, sampl
 
 #: runs advanced together by one thread; their integration is one SIMD loop over the lanes
 LANES = 16
+assert N_PLANT == 19 and (TAU_CR, TAU_CP) == (13, 14)  # the layout lane_plant spells out
 
 
 @njit(**JIT_INLINE)
-def lane_plant(P, j):
-    """Plant of lane ``j`` as a tuple, from the lane-major ``(N_PLANT, LANES)`` array ``P``."""
+def lane_plant(P, j, tau_cr, tau_cp):
+    """Plant of lane ``j`` as a tuple, from the lane-major ``(N_PLANT, LANES)`` array ``P``,
+    with the Coulomb levels ``tau_cr``, ``tau_cp`` given apart: a group without Coulomb
+    friction passes the constants 0.0, so the model's friction branch is removed at compile
+    time and the lane loop vectorizes (same values: the branch is not taken either way)."""
     return (P[0, j], P[1, j], P[2, j], P[3, j], P[4, j], P[5, j], P[6, j], P[7, j], P[8, j],
-            P[9, j], P[10, j], P[11, j], P[12, j], P[13, j], P[14, j], P[15, j], P[16, j],
-            P[17, j], P[18, j])
-
-
-@njit(**JIT_INLINE)
-def lane_plant_viscous(P, j):
-    """:func:`lane_plant` for a group without Coulomb friction: the zero Coulomb levels are
-    constants, so the friction branch of the model is removed at compile time and the lane
-    loop vectorizes (identical values: the branch is not taken either way)."""
-    return (P[0, j], P[1, j], P[2, j], P[3, j], P[4, j], P[5, j], P[6, j], P[7, j], P[8, j],
-            P[9, j], P[10, j], P[11, j], P[12, j], 0.0, 0.0, P[15, j], P[16, j],
+            P[9, j], P[10, j], P[11, j], P[12, j], tau_cr, tau_cp, P[15, j], P[16, j],
             P[17, j], P[18, j])
 
 
@@ -127,12 +121,13 @@ def run_lanes(runs, x0, plants, ctrls, sens, seeds, periods, counts, substeps, o
         for _ in range(sub):
             if coulomb:
                 for j in range(w):
-                    TH[j], AL[j], TD[j], AD[j] = rk4_step(TH[j], AL[j], TD[j], AD[j], V[j],
-                                                          HS[j], lane_plant(P, j))
+                    TH[j], AL[j], TD[j], AD[j] = rk4_step(
+                        TH[j], AL[j], TD[j], AD[j], V[j], HS[j],
+                        lane_plant(P, j, P[TAU_CR, j], P[TAU_CP, j]))
             else:
                 for j in range(w):
-                    TH[j], AL[j], TD[j], AD[j] = rk4_step(TH[j], AL[j], TD[j], AD[j], V[j],
-                                                          HS[j], lane_plant_viscous(P, j))
+                    TH[j], AL[j], TD[j], AD[j] = rk4_step(
+                        TH[j], AL[j], TD[j], AD[j], V[j], HS[j], lane_plant(P, j, 0.0, 0.0))
         for j in range(w):
             if active[j] and not check_divergence((TH[j], AL[j], TD[j], AD[j]), TT[j],
                                                   MET[j]):

@@ -182,12 +182,12 @@ def controller_gains(args) -> dict:
 
 def controller_nominal(args, nominal):
     """The controller's own parameters and whether its linearization cancels their damping."""
-    fl_dp = getattr(args, "fl_dp", None)
-    if fl_dp is None:
-        return nominal, args.compensate_damping
-    if fl_dp < 0:
-        raise CLIError(f"--fl-dp must be >= 0, got {fl_dp}")
-    return nominal.with_(Dp=fl_dp), True
+    from .controllers import ControllerError, fl_dp_params
+
+    try:
+        return fl_dp_params(nominal, getattr(args, "fl_dp", None), args.compensate_damping)
+    except ControllerError as exc:
+        raise CLIError(str(exc)) from None
 
 
 def build_from_args(args, nominal):

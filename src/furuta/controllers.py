@@ -442,6 +442,17 @@ class Supervisor:
         return c
 
 
+def fl_dp_params(nominal, fl_dp: float | None, compensate_damping: bool):
+    """``--fl-dp`` (the robust TECS variant, docs/robustness.md): the controller's parameters
+    get the pendulum damping ``fl_dp`` and its linearization cancels the damping.  Returns
+    ``(params, compensate_damping)``; ``fl_dp=None`` changes nothing."""
+    if fl_dp is None:
+        return nominal, compensate_damping
+    if not (math.isfinite(fl_dp) and fl_dp >= 0):
+        raise ControllerError(f"--fl-dp must be >= 0, got {fl_dp:g}")
+    return nominal.with_(Dp=fl_dp), True
+
+
 def controller_model(plant: np.ndarray, compensate_damping: bool = False) -> np.ndarray:
     """The controller's copy of a model: eq. (2) knows no friction unless asked to."""
     pm = plant.copy()

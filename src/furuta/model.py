@@ -99,8 +99,8 @@ C1, C2, C3, C4, C5, C6, C7, C8, C9 = _C
 def sincos(x):
     """``(sin x, cos x)`` in plain IEEE arithmetic: reduction by ``pi/2``, Taylor polynomials.
 
-    Why not ``np.sin``: a libm call cannot be vectorized, and it is most of the cost of a model
-    evaluation.  This function has no calls and no integer conversions, so the batch kernel's
+    Why not ``np.sin``: a libm call cannot be vectorized, and it was about half the cost of a
+    model evaluation.  This function has no calls and no integer conversions, so the batch kernel's
     loop over lanes compiles to SIMD instructions, and its result is the same on every machine
     (libm picks FMA or non-FMA code paths by CPU).  Within 2 ulp of ``np.sin``/``np.cos`` for
     ``|x| < 1.6e6`` (tests/test_batch.py).  It also accepts complex ``x`` near the real axis

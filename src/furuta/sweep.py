@@ -279,19 +279,21 @@ class _Prepared:
         self.base_ctrl = self.controller_row(self.gains)
 
     def model_for(self, fl_dp: float | None) -> np.ndarray:
-        """The controller's model array; with ``fl_dp`` (``--fl-dp``) it has that pendulum
-        damping and cancels its damping, as :func:`furuta.cli.controller_nominal` does."""
+        """The controller's model array, with ``--fl-dp`` applied
+        (:func:`furuta.controllers.fl_dp_params`)."""
         from . import controllers as ctl
         from .model import plant_array
 
-        model = self.nominal if fl_dp is None else self.nominal.with_(Dp=fl_dp)
-        return ctl.controller_model(plant_array(model, self.defn["controller_plant"]),
-                                    self.defn["compensate_damping"] or fl_dp is not None)
+        params, compensate = ctl.fl_dp_params(self.nominal, fl_dp,
+                                              self.defn["compensate_damping"])
+        return ctl.controller_model(plant_array(params, self.defn["controller_plant"]),
+                                    compensate)
 
-    def _build_registry(self, gains: dict) -> np.ndarray:
+    def _build_registry(self, gains: dict, pm: np.ndarray | None = None) -> np.ndarray:
         from .registry import build_controller
 
-        return build_controller(self.name, self.pm, lqr_q=self.lqr_q, **gains).pack(self.pm)
+        pm = self.pm if pm is None else pm
+        return build_controller(self.name, pm, lqr_q=self.lqr_q, **gains).pack(pm)
 
     def _lqr_for(self, r: float):
         from . import controllers as ctl
@@ -318,13 +320,7 @@ class _Prepared:
         swept ``fl_dp``: then everything is designed on that model)."""
         g = {**self.gains, **gains}
         if "fl_dp" in g:
-            from .registry import build_controller
-
-            fl_dp = g.pop("fl_dp")
-            if not fl_dp >= 0:
-                raise ValueError(f"fl_dp must be >= 0, got {fl_dp:g}")
-            pm = self.model_for(fl_dp)
-            return build_controller(self.name, pm, lqr_q=self.lqr_q, **g).pack(pm)
+            return self._build_registry(g, self.model_for(g.pop("fl_dp")))
         return self._build_fast(g) if self.fast_swing else self._build_registry(g)
 
     # -- inputs of a range of runs --------------------------------------------------------------
@@ -447,8 +443,6 @@ def make_definition(*, controller: str = "tecs+lqr", plant: str = "paper",
         raise SweepError("--t-final must be > 0")
     if int(seed) < 0:
         raise SweepError(f"--seed must be >= 0, got {seed}")
-    if fl_dp is not None and not (math.isfinite(fl_dp) and fl_dp >= 0):
-        raise SweepError(f"--fl-dp must be >= 0, got {fl_dp:g}")
     sample = list(sample)
     if mc is not None:
         if not 0 < mc < 100:
@@ -548,10 +542,8 @@ def _check_values(defn: dict) -> None:
                 if "n" not in dim:
                     raise SweepError(f"{name} takes whole numbers: sweep it with --param "
                                      f"{name}=START:STOP:N, not --sample")
-                grid = np.linspace(dim["start"], dim["stop"], dim["n"])
-                bad = grid[grid != np.round(grid)]
-                if bad.size:
-                    raise SweepError(f"{name}={bad[0]:g}: {name} takes whole numbers")
+                for v in np.linspace(dim["start"], dim["stop"], dim["n"]):
+                    sensor_value(name, v)  # every value: _extremes checks at most 101
             for v in values:
                 try:
                     prep.sensor_row({name: v})
