@@ -5,6 +5,8 @@ it is checked against eq. (2) typed in by hand from the paper, and the closed lo
 on the plant is checked against eq. (3).
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -13,7 +15,7 @@ from furuta.control import tecs
 from furuta.control.astrom import astrom_accel
 from furuta.control.energy import sign_nonzero
 from furuta.control.quanser import quanser_accel
-from furuta.plant.dynamics import accelerations, mass_matrix, plant_array
+from furuta.plant.dynamics import DP, DR, TAU_CP, TAU_CR, accelerations, mass_matrix, plant_array
 from furuta.plant.energy import pendulum_energy
 from furuta.plant.params import get_preset
 
@@ -166,3 +168,32 @@ def test_energy_laws_at_horizontal():
     assert u == pytest.approx(-0.2 * 9.81)  # saturated, sign(0 * cos) -> +1
     assert sign_nonzero(0.0) == 1.0 and sign_nonzero(-0.0) == 1.0
     assert quanser_accel(y, 50.0, 6.0, 1.05, pm) < 0.0
+
+
+def test_the_linearization_never_cancels_dry_friction():
+    """``compensate_damping`` cancels the model's viscous damping only: the dry-friction levels
+    are dropped from the controller's model either way, the viscous ones kept when asked."""
+    p = get_preset("qube-servo-3-identified")
+    assert p.tau_cr > 0 and p.tau_cp > 0 and p.Dr > 0 and p.Dp > 0
+    pa = plant_array(p, "paper")
+    plain, comp = ctl.controller_model(pa), ctl.controller_model(pa, compensate_damping=True)
+    for pm in (plain, comp):
+        assert pm[TAU_CR] == 0.0 and pm[TAU_CP] == 0.0
+    assert plain[DR] == 0.0 and plain[DP] == 0.0
+    assert comp[DR] == p.Dr and comp[DP] == p.Dp
+    # everything else is the plant's
+    keep = np.ones(len(pa), dtype=bool)
+    keep[[TAU_CR, TAU_CP, DR, DP]] = False
+    assert np.array_equal(comp[keep], pa[keep]) and np.array_equal(plain[keep], pa[keep])
+
+
+def test_the_robust_tecs_swings_up_a_preset_with_dry_friction(capsys):
+    """The robust TECS (docs/robustness.md) designed on and run against the identified QS3,
+    whose model has dry friction: caught and balanced.  When its linearization also cancelled
+    the dry friction it hit the arm limit here (docs/uncertainty.md)."""
+    from furuta.cli import main
+
+    assert main(["simulate", "--gains", "tecs-robust", "--preset", "qube-servo-3-identified",
+                 "--fidelity", "realistic", "--t-final", "8", "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["status"] == "ok" and m["caught_at"] is not None and m["balanced"]

@@ -68,10 +68,16 @@ def _computed_torque(y, thdd, s, c, pm):
 
 
 def controller_model(plant: np.ndarray, compensate_damping: bool = False) -> np.ndarray:
-    """The controller's copy of a model: eq. (2) knows no friction unless asked to."""
+    """The controller's copy of a model: eq. (2) knows no friction; with
+    ``compensate_damping`` its linearization also cancels the model's *viscous* damping
+    ``Dr, Dp``.  Dry friction is never cancelled: its model, ``tau_c tanh(speed / 5 mrad/s)``,
+    is a step in the filtered, quantized speed, and cancelling it drove the robust TECS variants
+    into the arm limit on a preset that has it (docs/uncertainty.md, "The robust TECS variants
+    depend on the design model")."""
     pm = plant.copy()
+    pm[TAU_CR] = pm[TAU_CP] = 0.0
     if not compensate_damping:
-        pm[DR] = pm[DP] = pm[TAU_CR] = pm[TAU_CP] = 0.0
+        pm[DR] = pm[DP] = 0.0
     return pm
 
 
