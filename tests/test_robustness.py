@@ -96,6 +96,13 @@ def test_wilson_interval():
     lo, hi = wilson_interval(5, 10)
     assert (lo, hi) == pytest.approx((0.2366, 0.7634), abs=1e-4)
     assert wilson_interval(0, 50)[0] == 0.0 and wilson_interval(50, 50)[1] == 1.0
+    # every n: an observed rate of 0 or 1 lies inside its interval exactly (6/6 used to give an
+    # upper end of 1 - 1e-16, below the rate)
+    for n in range(1, 400):
+        assert wilson_interval(n, n)[1] == 1.0 and wilson_interval(0, n)[0] == 0.0
+        for k in (0, n // 3, n):
+            lo, hi = wilson_interval(k, n)
+            assert lo <= k / n <= hi
 
 
 def test_every_grid_run_is_the_single_run_it_stands_for():

@@ -32,7 +32,12 @@ from furuta.studies.robustness import (
     write_outputs,
 )
 from furuta.studies.robustness.controllers import StudyController
-from furuta.studies.robustness.study import UNCERTAINTY_SETS, ofat_factors, uncertainty_set
+from furuta.studies.robustness.study import (
+    DEFAULT_UNCERTAINTY,
+    UNCERTAINTY_SETS,
+    ofat_factors,
+    uncertainty_set,
+)
 from furuta.studies.robustness.uncertainty import RATES, RK4_STEP, T_FINAL
 from furuta.studies.tune.gainset import GainSetError, load_gain_set
 
@@ -55,10 +60,10 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--yes", action="store_true",
                    help=f"run even if the study is more than {BATCH_LIMIT:.0e} RK4 steps")
-    p.add_argument("--uncertainty", default="v1", choices=tuple(UNCERTAINTY_SETS),
-                   help="the uncertainty set: v1 (default, docs/robustness.md) or measured "
-                        "(from the QUBE-Servo 3 records, centred on qube-servo-3-identified; "
-                        "docs/uncertainty.md)")
+    p.add_argument("--uncertainty", default=DEFAULT_UNCERTAINTY, choices=tuple(UNCERTAINTY_SETS),
+                   help="the uncertainty set: measured (default; from the QUBE-Servo 3 records, "
+                        "centred on qube-servo-3-identified, docs/uncertainty.md) or v1 (the "
+                        "first set, centred on qube-servo-2, docs/robustness.md)")
     add_preset_file_option(p)  # the nominal plant of the study (default: the set's preset)
     add_controller_preset_options(p)
     add_gains_option(p, many=True)

@@ -26,7 +26,7 @@ from furuta.control.gains import ControllerError
 from furuta.control.registry import CONTROLLERS, effective_gains, reads_model
 from furuta.plant.params import FILE_PREFIX, ParameterError, get_preset, load_preset_file
 from furuta.studies.robustness.measured import MEASURED_PRESET
-from furuta.studies.robustness.study import UNCERTAINTY_SETS
+from furuta.studies.robustness.study import DEFAULT_UNCERTAINTY, UNCERTAINTY_SETS
 from furuta.studies.robustness.uncertainty import HOLD, NOMINAL_PRESET, RATES, RK4_STEP, T_FINAL
 from furuta.studies.sweep.backends import BackendError, DaskBackend, check_address
 from furuta.studies.tune.gainset import NAMED, GainSetError, load_gain_set
@@ -67,9 +67,9 @@ def register(sub) -> None:
                    help="held-out samples the best gains are re-measured on (default 200)")
     g.add_argument("--heldout-seed", type=_seed,
                    help="seed of the held-out sample (default: --seed + 1)")
-    g.add_argument("--uncertainty", default="v1", choices=tuple(UNCERTAINTY_SETS),
-                   help="the uncertainty set: v1 (default, docs/robustness.md) or measured "
-                        "(docs/uncertainty.md), as furuta robustness --uncertainty")
+    g.add_argument("--uncertainty", default=DEFAULT_UNCERTAINTY, choices=tuple(UNCERTAINTY_SETS),
+                   help="the uncertainty set: measured (default, docs/uncertainty.md) or v1 "
+                        "(docs/robustness.md), as furuta robustness --uncertainty")
     g.add_argument("--plant", default="paper", help="plant structure (default paper)")
     g.add_argument("--preset", help=f"the nominal plant the samples are drawn around and the "
                                     f"controller is designed on (default: the set's, "

@@ -54,6 +54,10 @@ UNCERTAINTY_SETS: dict[str, tuple[Callable, str, Callable]] = {
     "v1": (sample_uncertainty, NOMINAL_PRESET, lambda nominal: uncertainty_description()),
     "measured": (sample_measured, MEASURED_PRESET, measured_description),
 }
+#: the set a command uses when none is named: the measured one (issue 13 replaced the first
+#: set's 300x damping range by ranges the records support; ``v1`` stays one flag away and keeps
+#: the published tables of docs/robustness.md reproducible)
+DEFAULT_UNCERTAINTY = "measured"
 
 
 def uncertainty_set(name: str, nominal: Params | None = None
@@ -101,7 +105,9 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     d = 1 + z * z / n
     c = (p + z * z / (2 * n)) / d
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
+    # at k = 0 and k = n the interval ends exactly at 0 and 1 (c - h and c + h are 0 and 1 in
+    # exact arithmetic; rounding left 1 - 1e-16 above an observed rate of 1)
+    return (0.0 if k == 0 else max(0.0, c - h), 1.0 if k == n else min(1.0, c + h))
 
 
 def _quantiles(v: np.ndarray) -> dict[str, float | None]:
@@ -186,14 +192,15 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
               progress: bool = True,
               controllers: Sequence[StudyController] | None = None,
               t_final: float = T_FINAL, nominal: Params | None = None,
-              design: Params | None = None, uncertainty: str = "v1") -> StudyResult:
+              design: Params | None = None, uncertainty: str = DEFAULT_UNCERTAINTY
+              ) -> StudyResult:
     """Run the study: every controller on every sampled plant, both plant structures.
 
-    ``nominal`` (default: the ``qube-servo-2`` preset) is the plant the uncertainty set is
-    drawn around and the controllers are designed on, unless ``design`` names other
-    parameters for the controllers (``--controller-preset``).  ``uncertainty`` names the set
-    (:data:`UNCERTAINTY_SETS`; the measured set is centred on its own preset by default, and
-    the controllers are then designed on that preset).
+    ``nominal`` (default: the set's own preset, ``qube-servo-3-identified`` for the measured
+    set and ``qube-servo-2`` for ``v1``) is the plant the uncertainty set is drawn around and
+    the controllers are designed on, unless ``design`` names other parameters for the
+    controllers (``--controller-preset``).  ``uncertainty`` names the set
+    (:data:`UNCERTAINTY_SETS`, default :data:`DEFAULT_UNCERTAINTY`).
     Returns a :class:`StudyResult`; :func:`furuta.studies.robustness.report.write_outputs`
     writes its markdown table, a JSON summary and PNG plots.
     """
@@ -229,7 +236,7 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
                 **({} if design is None else {"controller_design": design.as_dict()}),
                 "sensors": dict(sensors.__dict__), "uncertainty": description,
                 "default_gains": dict(DEFAULT_GAINS),
-                **({} if uncertainty == "v1" else {"uncertainty_set": uncertainty})}
+                "uncertainty_set": uncertainty}
     return StudyResult(settings=settings, results=results, metrics=metrics, samples=samples)
 
 

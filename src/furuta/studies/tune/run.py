@@ -87,7 +87,7 @@ class TuneResult:
             "sensors": "realistic", "rates": list(RATES), "seed": d.seed,
             "furuta_version": __version__, "command": command,
         }
-        where = "" if d.uncertainty == "v1" else f", {d.uncertainty} set"
+        where = f", {d.uncertainty} set"
         return GainSet(d.controller, dict(self.gains),
                        f"{d.controller} tuned from {d.start_name} ({d.objective}, seed "
                        f"{d.seed}{where})", record)
@@ -186,7 +186,7 @@ def write_outputs(out: str, result: TuneResult, command: str = "") -> list[str]:
     rows = history_rows(d, result.start["train"], result.generations)
     atomic_write(os.path.join(out, GAINS_FILE), gain_set_bytes(result.gain_set(command)))
     atomic_write(os.path.join(out, HISTORY_FILE), history_csv(d, rows))
-    where = "" if d.uncertainty == "v1" else f", {d.uncertainty} set"
+    where = f", {d.uncertainty} set"
     save_figure(plot_convergence(rows, f"furuta tune --controller {d.controller} "
                                        f"({d.samples} samples, seed {d.seed}{where})"),
                 os.path.join(out, PLOT_FILE))
