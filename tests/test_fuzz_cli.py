@@ -159,7 +159,7 @@ COMMANDS = {
                                            "example.com", "", "256.1.1.1", "10.9.9.9"])),
             opt("--port", st.sampled_from(["0", "8050", "-1", "65536", "x", "", "1e3"])),
             switch("--no-browser"), choice("--hardware", "virtual", "qube-servo-2", "qube-servo-3"),
-            opt("--board-id", JUNK), opt("--profile", PATH)],
+            opt("--board-id", JUNK), opt("--profile", PATH), opt("--preset-file", PATH)],
     "tune": [choice("--controller", *CONTROLLERS), opt("--gains", PATH | st.sampled_from(
                  ["tecs-robust", "tecs-robust-strong", "nope"])),
              opt("--param", sample_spec()), opt("--param", sample_spec()),

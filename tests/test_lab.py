@@ -15,6 +15,7 @@ import subprocess
 import sys
 import urllib.request
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -29,7 +30,7 @@ from furuta import simulate
 from furuta.cli import main
 from furuta.cli.lab import lab_config, plan_simulation
 from furuta.hardware import WallClock
-from furuta.lab import Client, Settings, SimRun
+from furuta.lab import Client, ProtocolError, Settings, SimRun
 from furuta.lab.server import CSP, create_app
 from furuta.lab.session import WORK_PER_S
 from furuta.lab.simrun import poke_velocity
@@ -352,3 +353,39 @@ def test_furuta_lab_serves_the_page_and_stops_on_ctrl_c():
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130 and err.strip().splitlines()[-1] == "furuta: interrupted"
+
+
+def test_a_preset_file_is_one_more_preset_and_the_lab_starts_with_it(tmp_path, capsys):
+    """``furuta lab --preset-file F``: the page may pick the file (and every built-in preset),
+    starts with it, and its runs are ``furuta simulate --preset-file F`` runs, with the file's
+    parameters; a missing file is one line and exit 2."""
+    from furuta.cli.lab import file_preset, validate_lab
+    from furuta.lab.protocol import parse_settings, schema
+    from furuta.plant.params import FILE_PREFIX, PRESETS, get_preset
+
+    f = tmp_path / "mine.json"
+    f.write_text(json.dumps({"format": "furuta-preset/1", "name": "my unit",
+                             "base_preset": "qube-servo-2", "params": {"Mp": 0.03}}))
+    key = FILE_PREFIX + str(f)
+    config = lab_config(**file_preset(key))
+    sch = schema(config.reads, None, config.presets, config.defaults)
+    assert set(sch["presets"]) == {*PRESETS, key} and sch["defaults"]["preset"] == key
+    assert "my unit" in sch["presets"][key]
+    s = parse_settings({"t_final": 0.5}, config.reads, config.presets, config.defaults)
+    assert s.preset == key
+    plan = plan_simulation(s)
+    i = plan.command.index("--preset-file")
+    assert plan.command[i + 1] == str(f) and "--preset" not in plan.command
+    assert plan.params.Mp == 0.03 and plan.params == get_preset(key)
+    # a built-in preset is still a choice; an unknown one is refused as before
+    assert parse_settings({"preset": "qube-servo-3"}, config.reads, config.presets).preset == \
+        "qube-servo-3"
+    with pytest.raises(ProtocolError, match="preset"):
+        parse_settings({"preset": key}, config.reads)  # a lab without the file
+    # on the command line
+    args = SimpleNamespace(host="127.0.0.1", port=0, hardware=None, board_id="0", profile=None,
+                           preset=key)
+    assert validate_lab(args).config.defaults.preset == key
+    assert main(["lab", "--preset-file", str(tmp_path / "none.json"), "--no-browser"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "none.json" in err and len(err.splitlines()) == 1

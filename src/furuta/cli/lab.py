@@ -10,10 +10,12 @@ command (its CSV download is that command's ``--output`` file, byte for byte).""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import errno
 import functools
 import ipaddress
 import math
+import os
 import socket
 import sys
 import threading
@@ -23,16 +25,17 @@ from types import SimpleNamespace
 from furuta.cli import run as run_cmd
 from furuta.cli import simulate as simulate_cmd
 from furuta.cli.checks import effective_gains, given, samples_of, track_options
-from furuta.cli.common import CLIError, _Parser
+from furuta.cli.common import CLIError, _Parser, add_preset_file_option
 from furuta.cli.hardware_common import open_qube
 from furuta.control.registry import GAINS
 from furuta.hardware import HARDWARE, HardwareError
 from furuta.hardware.hil import load_hil
 from furuta.lab.hwrun import HwPlan
-from furuta.lab.protocol import X0_DEFAULT, Settings
+from furuta.lab.protocol import DEFAULT_SETTINGS, X0_DEFAULT, Settings, preset_choices
 from furuta.lab.session import LabConfig, PlanError
 from furuta.lab.simrun import SimPlan
 from furuta.plant.dynamics import plant_array
+from furuta.plant.params import FILE_PREFIX, read_preset_file
 
 DEFAULT_PORT = 8050
 #: the largest WebSocket message uvicorn accepts before closing the connection [bytes]; the
@@ -67,6 +70,7 @@ def register(sub) -> None:
                         "qube-servo-2 or qube-servo-3 (Quanser's HIL SDK)")
     p.add_argument("--board-id", default="0", help="which real QUBE (default 0)")
     p.add_argument("--profile", help="the encoder signs saved by furuta hw check --profile")
+    add_preset_file_option(p)  # one more preset on the page, picked at the start
     p.set_defaults(func=cmd_lab, validate=validate_lab)
 
 
@@ -129,8 +133,9 @@ def validate_lab(args) -> SimpleNamespace:
         _qube_args(Settings(target="qube"), args)  # the profile is read and checked now
     listen(host, args.port).close()
     hosts = (host,) if host != "127.0.0.1" else ("127.0.0.1", "localhost")
-    return SimpleNamespace(host=host, config=lab_config(args.hardware, args.board_id,
-                                                        args.profile, hosts=hosts))
+    return SimpleNamespace(host=host, config=lab_config(
+        args.hardware, args.board_id, args.profile, hosts=hosts,
+        **file_preset(getattr(args, "preset", None))))
 
 
 # ---- the page's settings as a command line ------------------------------------------------------
@@ -178,7 +183,10 @@ def settings_argv(s: Settings, command: str, extra: tuple[str, ...] = (),
     if "kick_voltage" in gains or "kick_time" in gains:
         out.extend(["--kick", *(_fmt(gains.get(k, GAINS[k][1].default))
                                 for k in ("kick_voltage", "kick_time"))])
-    opt("preset", "--preset", s.preset)
+    if s.preset.startswith(FILE_PREFIX):
+        out.extend(["--preset-file", s.preset[len(FILE_PREFIX):]])
+    else:
+        opt("preset", "--preset", s.preset)
     opt("plant", "--plant", s.plant)
     opt("fidelity", "--fidelity", s.fidelity)
     opt("rate", "--rate", s.rate)
@@ -256,6 +264,17 @@ def plan_qube(s: Settings, lab_args) -> HwPlan:
                   open_qube=open_it, params=plan.params,
                   plant_array=plant_array(plan.params, args.plant), hardware=args.hardware,
                   command=("furuta", *argv), lines=lines, warnings=notes)
+
+
+def file_preset(preset: str | None) -> dict:
+    """The lab's presets and starting settings for ``--preset-file`` (``preset`` is then
+    ``file:PATH``): the file is one more choice on the page, and the one it starts with."""
+    if preset is None:
+        return {}
+    path = preset[len(FILE_PREFIX):]
+    desc = read_preset_file(path).get("name") or os.path.basename(path)
+    return {"presets": preset_choices({preset: f"{desc} (preset file {path})"}),
+            "defaults": dataclasses.replace(DEFAULT_SETTINGS, preset=preset)}
 
 
 def lab_config(hardware: str | None = None, board_id: str = "0", profile: str | None = None,

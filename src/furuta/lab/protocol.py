@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 
 from furuta.control.gains import ControllerError
@@ -152,13 +152,21 @@ def _only(obj: dict, allowed: Iterable[str], what: str) -> None:
         raise ProtocolError(f"unknown field {extra[0]!r} in {what}")
 
 
-def parse_settings(obj, reads: Callable[[str], Iterable[str]]) -> Settings:
+def preset_choices(extra: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The presets a page may pick, by name, with their descriptions: the built-in ones and
+    ``extra`` (``furuta lab --preset-file``: ``file:PATH`` and what it holds)."""
+    return {**{name: desc for name, (desc, _) in PRESETS.items()}, **(extra or {})}
+
+
+def parse_settings(obj, reads: Callable[[str], Iterable[str]],
+                   presets: Mapping[str, str] | None = None,
+                   defaults: Settings | None = None) -> Settings:
     """The :class:`Settings` of a ``configure`` message; fields left out keep their defaults.
     ``reads(controller)`` gives the gain keys the controller reads (a gain it ignores is
     refused, as on the command line)."""
     if not isinstance(obj, dict):
         raise ProtocolError("settings must be a JSON object")
-    d = DEFAULT_SETTINGS
+    d = defaults or DEFAULT_SETTINGS
     _only(obj, Settings.__dataclass_fields__, "the settings")
     controller = _choice(obj.get("controller", d.controller), "controller", CONTROLLERS)
     rate, fidelity = obj.get("rate"), obj.get("fidelity")
@@ -171,7 +179,7 @@ def parse_settings(obj, reads: Callable[[str], Iterable[str]]) -> Settings:
     return Settings(
         target=_choice(obj.get("target", d.target), "target", TARGETS),
         controller=controller,
-        preset=_choice(obj.get("preset", d.preset), "preset", PRESETS),
+        preset=_choice(obj.get("preset", d.preset), "preset", presets or PRESETS),
         plant=_choice(obj.get("plant", d.plant), "plant", PLANTS),
         fidelity=None if fidelity is None else _choice(fidelity, "fidelity", FIDELITY),
         rate=None if rate is None else _number(rate, "rate [Hz]", RATE_MIN, RATE_MAX),
@@ -224,8 +232,11 @@ class Message:
     confirm: bool = False
 
 
-def parse(text, reads: Callable[[str], Iterable[str]]) -> Message:
-    """Check one message from a page (see the module's docstring)."""
+def parse(text, reads: Callable[[str], Iterable[str]],
+          presets: Mapping[str, str] | None = None, defaults: Settings | None = None
+          ) -> Message:
+    """Check one message from a page (see the module's docstring); ``presets`` and
+    ``defaults`` are the lab's when it was given a preset file."""
     obj = decode(text)
     kind = obj.get("type")
     if not isinstance(kind, str) or kind not in MESSAGES:
@@ -236,7 +247,7 @@ def parse(text, reads: Callable[[str], Iterable[str]]) -> Message:
     if kind == "configure":
         if "settings" not in obj:
             raise ProtocolError("a configure message needs its settings")
-        return Message(kind, parse_settings(obj["settings"], reads))
+        return Message(kind, parse_settings(obj["settings"], reads, presets, defaults))
     if kind == "speed":
         return Message(kind, _number(obj.get("value"), "speed", SPEED_MIN, SPEED_MAX))
     if kind == "poke":
@@ -257,7 +268,9 @@ def _gain_json(key: str) -> dict:
             "bounds": info.bounds_text(), "owner": owner.__name__, "source": info.source}
 
 
-def schema(reads: Callable[[str], Iterable[str]], hardware: str | None) -> dict:
+def schema(reads: Callable[[str], Iterable[str]], hardware: str | None,
+           presets: Mapping[str, str] | None = None, defaults: Settings | None = None
+           ) -> dict:
     """Everything the page builds its controls from: the controllers and the gains each reads
     (from the gain declarations), the presets, plants, fidelities, the lab's bounds and the
     defaults."""
@@ -265,7 +278,7 @@ def schema(reads: Callable[[str], Iterable[str]], hardware: str | None) -> dict:
         "controllers": {name: [k for k in GAINS if k in set(reads(name))]
                         for name in CONTROLLERS},
         "gains": {key: _gain_json(key) for key in GAINS},
-        "presets": {name: desc for name, (desc, _) in PRESETS.items()},
+        "presets": presets or preset_choices(),
         "plants": list(PLANTS),
         "fidelities": {name: {"doc": f.description, "rate": f.rate}
                        for name, f in FIDELITY.items()},
@@ -273,7 +286,7 @@ def schema(reads: Callable[[str], Iterable[str]], hardware: str | None) -> dict:
                    "t_final": [0.0, T_FINAL_MAX], "seed": [0, SEED_MAX],
                    "angle": ANGLE_MAX, "speed0": SPEED0_MAX, "speed": [SPEED_MIN, SPEED_MAX],
                    "poke": POKE_MAX, "max_message": MAX_MESSAGE},
-        "defaults": DEFAULT_SETTINGS.as_json(),
+        "defaults": (defaults or DEFAULT_SETTINGS).as_json(),
         "hardware": hardware,
         "targets": list(TARGETS) if hardware else ["sim"],
     }

@@ -87,7 +87,7 @@ class Lab:
         self.clients: dict[str, Client] = {}
         self.qube_owner: Client | None = None
         self._lock = threading.Lock()
-        self.schema = schema(config.reads, config.hardware)
+        self.schema = schema(config.reads, config.hardware, config.presets, config.defaults)
 
     def claim(self, client: Client, take: bool) -> bool:
         """``take``: give the QUBE to ``client`` if free (True if it has it); else release."""
@@ -185,7 +185,7 @@ class Lab:
 def warm(config: LabConfig) -> None:
     """Load the compiled functions a page's first run calls (numba loads each from its cache
     at its first call: seconds that the first page would otherwise wait)."""
-    run = SimRun(config.plan_sim(DEFAULT_SETTINGS))
+    run = SimRun(config.plan_sim(config.defaults or DEFAULT_SETTINGS))
     run.poke(0.1)
     run.advance(1.0, 20)
     run.new_points()

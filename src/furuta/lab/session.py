@@ -57,6 +57,10 @@ class LabConfig:
     plan_sim: Callable[[Settings], SimPlan]
     plan_hw: Callable[[Settings], HwPlan] | None = None
     hardware: str | None = None
+    #: the presets a page may pick (:func:`~furuta.lab.protocol.preset_choices`; None: the
+    #: built-in ones) and the settings a page starts from (None: ``DEFAULT_SETTINGS``)
+    presets: dict | None = None
+    defaults: Settings | None = None
     fps: float = 30.0
     max_clients: int = 8
     hosts: tuple[str, ...] = ("127.0.0.1", "localhost")
@@ -134,7 +138,7 @@ class Client:
             await self.error(f"too many messages: at most {MESSAGES_PER_S} a second")
             return
         try:
-            msg = parse(text, self.config.reads)
+            msg = parse(text, self.config.reads, self.config.presets, self.config.defaults)
             await getattr(self, f"_on_{msg.type}")(msg)
         except (ProtocolError, PlanError, HardwareError) as exc:
             await self.error(str(exc))
