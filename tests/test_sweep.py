@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -510,3 +511,34 @@ def test_dry_run_estimates_and_writes_nothing(tmp_path, capsys):
                  "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "100000 runs" in err and "estimated" in err and not out.exists()
+
+
+def test_a_preset_file_keeps_its_own_realism_values_under_a_fidelity_as_simulate_does(tmp_path):
+    """``--preset-file F --fidelity realistic``: the file's identified dry friction, cable and
+    rotor values stay (the fidelity adds its sensors only: the file describes the unit), in
+    ``furuta sweep`` exactly as in ``furuta simulate``; a ``--set`` value wins over both.  A
+    sweep run is then bit for bit the simulate run."""
+    from furuta.cli.common import resolve_params
+    from furuta.plant.params import FILE_PREFIX, get_preset
+    from furuta.sim.fidelity import QS2_EFFECTS
+
+    f = tmp_path / "unit.json"
+    f.write_text(json.dumps({"format": "furuta-preset/1", "base_preset": "qube-servo-3",
+                             "params": {"tau_cr": 5.5e-4, "k_cable": 1.0e-3, "Dr": 3e-4}}))
+    key = FILE_PREFIX + str(f)
+    d = make_definition(grid=[GridDim("kappa", -1.5, -1.5, 1)], preset=key,
+                        fidelity="realistic", sets=[("Jm", 2e-6)], t_final=1.0,
+                        x0=(0.0, 0.1, 0.0, 0.0))
+    p = prepared(d).params
+    assert (p.tau_cr, p.k_cable, p.Dr, p.Jm) == (5.5e-4, 1.0e-3, 3e-4, 2e-6)
+    assert p.tau_cp == get_preset(key).tau_cp != QS2_EFFECTS["tau_cp"]  # the file's base
+    assert prepared(d).sensors != prepared(dataclasses.replace(d, fidelity="ideal")).sensors
+    args = SimpleNamespace(preset=key, preset_file=None, fidelity="realistic",
+                           sets=[("Jm", 2e-6)], v_max=None)
+    assert resolve_params(args)[0] == p
+    met = compute_chunk(d.to_json(), 0)
+    ctrl = build_controller("tecs+lqr", controller_model(plant_array(prepared(d).nominal)),
+                            kappa=-1.5)
+    r = simulate(params=p, controller=ctrl, controller_params=prepared(d).nominal,
+                 sensors=prepared(d).sensors, x0=(0.0, 0.1, 0.0, 0.0), t_final=1.0)
+    assert metrics_table(met)[0] == r.metrics

@@ -17,7 +17,7 @@ from furuta.control.gains import ControllerError
 from furuta.control.registry import CONTROLLERS, GAINS, build_controller
 from furuta.plant.dynamics import PLANTS, UnknownPlantError, check_plant, plant_array
 from furuta.plant.params import FILE_PREFIX, ParameterError, get_preset, load_preset_file
-from furuta.sim.fidelity import FIDELITY, apply_fidelity, fidelity_rate
+from furuta.sim.fidelity import FIDELITY, fidelity_rate, preset_with_fidelity
 from furuta.studies.tune.gainset import NAMED as NAMED_GAIN_SETS
 
 EXIT_USAGE = 2
@@ -311,13 +311,7 @@ def resolve_params(args):
     if given(args, "preset") and given(args, "preset_file"):
         raise CLIError("--preset and --preset-file both choose the parameters: give one")
     try:
-        nominal = get_preset(args.preset).with_(**changes)
-        # --set values win over the fidelity preset's realism values, and so do a preset
-        # file's own (identified) values of them
-        own = ({k: getattr(nominal, k) for k in set().union(*(f.changes for f in
-                                                            FIDELITY.values()))}
-               if args.preset.startswith(FILE_PREFIX) else {})
-        params, sensors = apply_fidelity(nominal, args.fidelity, **{**own, **changes})
+        params, sensors, nominal = preset_with_fidelity(args.preset, args.fidelity, changes)
     except (ParameterError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     except ArithmeticError as exc:  # e.g. Mp Lp^2 underflowing to 0 in the thin-rod check

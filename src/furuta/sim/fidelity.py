@@ -61,7 +61,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from furuta.plant.params import Params
+from furuta.plant.params import FILE_PREFIX, Params, get_preset
 from furuta.sim.sensors import IDEAL, QUBE, QUBE_PYTHON, Sensors
 
 # ---- cited values (see the module docstring) -------------------------------------------------
@@ -135,6 +135,23 @@ def apply_fidelity(params: Params, name: str, **overrides: float) -> tuple[Param
     ``ideal`` returns ``params`` (with the overrides) and perfect sensors.
     """
     return get_fidelity(name).apply(params, **overrides)
+
+
+def preset_with_fidelity(preset: str, fidelity: str, sets: Mapping[str, float] | None = None
+                         ) -> tuple[Params, Sensors, Params]:
+    """``(plant parameters, sensors, nominal)`` of preset ``preset`` with ``sets`` (``--set``)
+    under fidelity ``fidelity``: what ``--preset``/``--preset-file``, ``--set`` and
+    ``--fidelity`` mean for every command.  ``nominal`` is the preset with ``sets`` (what a
+    controller is designed on).  ``sets`` win over the fidelity's realism values, and so do a
+    preset file's values of them (``file:PATH``: the file describes one unit, its identified
+    values better than the QUBE-Servo 2 figures of ``realistic``); the fidelity then adds its
+    sensors only."""
+    sets = dict(sets or {})
+    nominal = get_preset(preset).with_(**sets)
+    own = ({k: getattr(nominal, k) for f in FIDELITY.values() for k in f.changes}
+           if preset.startswith(FILE_PREFIX) else {})
+    params, sensors = apply_fidelity(nominal, fidelity, **{**own, **sets})
+    return params, sensors, nominal
 
 
 def fidelity_rate(name: str) -> float | None:

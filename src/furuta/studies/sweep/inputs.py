@@ -29,8 +29,8 @@ from furuta.control.lqr import DEFAULT_Q, LQRWeights
 from furuta.control.registry import GAINS, build_controller
 from furuta.control.supervisor import Supervisor
 from furuta.plant.dynamics import plant_array
-from furuta.plant.params import FIELDS, get_preset
-from furuta.sim.fidelity import apply_fidelity
+from furuta.plant.params import FIELDS
+from furuta.sim.fidelity import preset_with_fidelity
 from furuta.sim.sensors import rng_uniform, seed_rng
 from furuta.studies.sweep.definition import (
     X0_NAMES,
@@ -96,11 +96,10 @@ class Prepared:
 
     def __init__(self, defn: SweepDefinition):
         self.defn = defn
-        sets = dict(defn.sets)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            nominal = get_preset(defn.preset).with_(**sets)
-            params, sensors = apply_fidelity(nominal, defn.fidelity, **sets)
+            params, sensors, nominal = preset_with_fidelity(defn.preset, defn.fidelity,
+                                                            dict(defn.sets))
         self.params = params
         self.plant_row = plant_array(params, defn.plant)
         self.sensors = sensors
