@@ -75,10 +75,13 @@ def test_sweep_table_is_unchanged(case, tmp_path):
 def test_robustness_results_are_unchanged():
     case = CASES["robustness"]
     results = json.loads(_run(case["argv"]))["results"]
-    # issue 14 added controllers to the study (the energy-targeted TECS): additions only, every
-    # recorded row stays exactly as it was, in the same order
+    # issue 14 added controllers to the study (the energy-targeted TECS) and columns to its rows
+    # (peak voltage, integral of V^2): additions only, every recorded row and value stays
+    # exactly as it was, in the same order
     rows = {(r["label"], r["plant"]): r for r in results}
-    assert [rows.get((r["label"], r["plant"])) for r in case["results"]] == case["results"]
+    got = [rows.get((r["label"], r["plant"])) for r in case["results"]]
+    assert [None if g is None else {k: g.get(k) for k in r}
+            for g, r in zip(got, case["results"], strict=True)] == case["results"]
     recorded = [(r["label"], r["plant"]) for r in case["results"]]
     assert [k for k in rows if k in set(recorded)] == recorded
 

@@ -10,7 +10,14 @@ import shutil
 from types import SimpleNamespace
 
 from furuta._io import atomic_write
-from furuta.cli.checks import BATCH_LIMIT, BATCH_SPEED, check_work, fmt_count, samples_of
+from furuta.cli.checks import (
+    BATCH_LIMIT,
+    BATCH_SPEED,
+    check_work,
+    fmt_count,
+    fmt_seconds,
+    samples_of,
+)
 from furuta.cli.common import (
     CLIError,
     _count,
@@ -64,6 +71,10 @@ def register(subparsers) -> None:
                    help="the uncertainty set: measured (default; from the QUBE-Servo 3 records, "
                         "centred on qube-servo-3-identified, docs/uncertainty.md) or v1 (the "
                         "first set, centred on qube-servo-2, docs/robustness.md)")
+    p.add_argument("--bound", action="store_true",
+                   help="also solve each sample's time-optimal swing-up (furuta optimal, about "
+                        "1 s a sample and plant, cached) and give every swing-up time as a "
+                        "multiple of it")
     add_preset_file_option(p)  # the nominal plant of the study (default: the set's preset)
     add_controller_preset_options(p)
     add_gains_option(p, many=True)
@@ -96,7 +107,19 @@ def validate_robustness(args) -> SimpleNamespace:
         steps += sum(n_ctrl * OFAT_ANGLES * _steps(f.rate) for f in factors)
         detail += f", and {len(factors)} factors x {n_ctrl} x {OFAT_ANGLES} runs of --ofat"
     check_work(steps, args.yes, limit=BATCH_LIMIT, speed=BATCH_SPEED, detail=detail)
+    solves = args.samples * len(plants)
+    if args.bound and solves > BOUND_LIMIT and not args.yes:
+        raise CLIError(f"--bound solves {fmt_count(solves)} time-optimal problems "
+                       f"({fmt_count(args.samples)} samples x {len(plants)} plants), about "
+                       f"{fmt_seconds(solves * BOUND_SECONDS)}; more than {BOUND_LIMIT} "
+                       "needs --yes")
     return SimpleNamespace(plants=plants, controllers=tuple(controllers), design=design)
+
+
+#: ``--bound`` without ``--yes``: at most this many time-optimal solves, about
+#: ``BOUND_SECONDS`` each on one core (docs/optimal.md, the batch cost)
+BOUND_LIMIT = 2000
+BOUND_SECONDS = 1.0
 
 
 def gain_set_controllers(specs: list[str]) -> list[StudyController]:
@@ -142,7 +165,7 @@ def cmd_robustness(args, plan: SimpleNamespace) -> int:
     nominal = get_preset(args.preset) if getattr(args, "preset", None) else None
     study = run_study(args.samples, args.seed, plants, progress=not args.json, nominal=nominal,
                       controllers=plan.controllers, design=plan.design,
-                      uncertainty=args.uncertainty)
+                      uncertainty=args.uncertainty, bound=args.bound)
     if args.ofat:
         study.ofat = run_ofat(plant=plants[0], progress=not args.json,
                               nominal=uncertainty_set(args.uncertainty, nominal)[1],

@@ -21,12 +21,22 @@ from furuta.viz.plotting import _figure, save_figure
 
 
 # ---- outputs ----------------------------------------------------------------------------------
+def _q(q: dict | None, fmt: str, p90: bool = True) -> str:
+    """``median (p90)`` of a quantile dict, ``-`` when there is none."""
+    if not q or q["median"] is None:
+        return "-"
+    return f"{q['median']:{fmt}}" + (f" ({q['p90']:{fmt}})" if p90 else "")
+
+
 def markdown_table(results: list[dict]) -> str:
-    """The study's table: one line per controller and plant."""
+    """The study's table: one line per controller and plant (with ``--bound``, the swing-up
+    time as a multiple of each sample's time-optimal bound too)."""
+    bound = any("bound_ratio" in r for r in results)
     head = ("| controller | plant | success (95 % CI) | arm limit | not caught | dropped | "
             "catch time [s] median (p10-p90) | settled [s] median (p90) | "
-            "max abs theta [deg] median (p90) |\n"
-            "|---|---|---|---|---|---|---|---|---|\n")
+            + ("settled / bound median (p90) | " if bound else "")
+            + "max abs theta [deg] median (p90) | peak V median | int V^2 dt [V^2 s] median |\n"
+            + "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if bound else "") + "\n")
     lines = []
     for r in results:
         n = r["n"]
@@ -41,8 +51,26 @@ def markdown_table(results: list[dict]) -> str:
         lines.append(
             f"| {r['label']} | {r['plant']} | {r['success_rate']:.1%} ({lo:.0%}-{hi:.0%}) | "
             f"{m['arm_limit'] / n:.0%} | {m['not_caught'] / n:.0%} | {m['dropped'] / n:.0%} | "
-            f"{ts} | {sts} | {ths} |")
+            f"{ts} | {sts} | " + (f"{_q(r.get('bound_ratio'), '.2f')} | " if bound else "")
+            + f"{ths} | {_q(r.get('peak_voltage'), '.1f', False)} | "
+            f"{_q(r.get('energy_v2'), '.1f', False)} |")
     return head + "\n".join(lines) + "\n"
+
+
+def bound_note(settings: dict) -> str:
+    """What ``--bound`` found: the samples without a time-optimal swing-up, per plant."""
+    if "bounds" not in settings:
+        return ""
+    parts = []
+    for kind, b in settings["bounds"].items():
+        t = np.array([np.nan if v is None else v for v in b], float)
+        none = int(np.isnan(t).sum())
+        parts.append(f"{kind}: bound median {np.nanmedian(t):.3f} s" if none < t.size else
+                     f"{kind}: no bound")
+        if none:
+            parts[-1] += f", {none} of {t.size} samples with no swing-up within the limits"
+    return ("Time-optimal bound of each sample (furuta optimal, from its start state): "
+            + "; ".join(parts) + ".\n\n")
 
 
 def ofat_table(rows: list[dict], controllers: Sequence[StudyController]) -> str:
@@ -69,7 +97,7 @@ def write_outputs(study, out_dir: str | os.PathLike) -> list[str]:
     text = (f"# Robustness study\n\nN = {s['n_samples']} samples (seed {s['seed']}), "
             f"t_final = {s['t_final']:g} s, success = caught and within {BALANCE_TOL} rad of "
             f"upright for the last {s['hold']:g} s, |theta| < 135 deg.\n\n"
-            + markdown_table(study.results))
+            + bound_note(s) + markdown_table(study.results))
     atomic_write(md, text.encode())
     paths.append(md)
     js = os.path.join(out_dir, "robustness.json")

@@ -21,13 +21,16 @@ from furuta.sim.metrics import (
     M_CAUGHT,
     M_LAST_BAD,
     M_MAX_TH,
+    M_PEAK_V,
     M_STATUS,
+    M_SUM_V2,
     M_T_END,
     STATUS_ARM_LIMIT,
     STATUS_DIVERGED,
     STATUS_OK,
 )
 from furuta.sim.sensors import IDEAL, QUBE, Sensors
+from furuta.studies.robustness.bound import ratio_to_bound, sample_bounds
 from furuta.studies.robustness.controllers import StudyController, study_controllers
 from furuta.studies.robustness.measured import (
     MEASURED_PRESET,
@@ -118,8 +121,11 @@ def _quantiles(v: np.ndarray) -> dict[str, float | None]:
     return {"median": float(q[0]), "p10": float(q[1]), "p90": float(q[2])}
 
 
-def summarize(met: np.ndarray, hold: float = HOLD) -> dict:
-    """Success rate, failure modes, swing-up time and max|theta| statistics of a batch."""
+def summarize(met: np.ndarray, hold: float = HOLD, bounds: np.ndarray | None = None) -> dict:
+    """Success rate, failure modes, swing-up time, max|theta|, peak voltage and integral of
+    V^2 statistics of a batch (times and effort over the successful runs); with ``bounds``
+    (each run's time-optimal swing-up, :mod:`furuta.studies.robustness.bound`) also the
+    swing-up (settle) time as a multiple of its run's bound."""
     modes = failure_modes(met, hold)
     n = met.shape[0]
     k = int(modes["success"].sum())
@@ -132,6 +138,11 @@ def summarize(met: np.ndarray, hold: float = HOLD) -> dict:
         "settle_time": _quantiles(met[ok, M_LAST_BAD]),
         "max_theta_deg": _quantiles(np.degrees(met[ok, M_MAX_TH])),
         "max_theta_deg_all": _quantiles(np.degrees(met[:, M_MAX_TH])),
+        "peak_voltage": _quantiles(met[ok, M_PEAK_V]),
+        "energy_v2": _quantiles(met[ok, M_SUM_V2]),
+        **({} if bounds is None else {
+            "bound": _quantiles(bounds), "unbounded": int(np.isnan(bounds).sum()),
+            "bound_ratio": _quantiles(ratio_to_bound(met[ok, M_LAST_BAD], bounds[ok]))}),
     }
 
 
@@ -176,6 +187,7 @@ class StudyResult:
     metrics: dict[tuple[str, str], np.ndarray]
     samples: UncertaintySet
     ofat: list[dict] | None = None
+    bounds: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __getitem__(self, key: str):
         """``study["results"]`` as ``study.results`` (the form of earlier versions)."""
@@ -192,15 +204,17 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
               progress: bool = True,
               controllers: Sequence[StudyController] | None = None,
               t_final: float = T_FINAL, nominal: Params | None = None,
-              design: Params | None = None, uncertainty: str = DEFAULT_UNCERTAINTY
-              ) -> StudyResult:
+              design: Params | None = None, uncertainty: str = DEFAULT_UNCERTAINTY,
+              bound: bool = False, bound_mesh: tuple[int, ...] | None = None) -> StudyResult:
     """Run the study: every controller on every sampled plant, both plant structures.
 
     ``nominal`` (default: the set's own preset, ``qube-servo-3-identified`` for the measured
     set and ``qube-servo-2`` for ``v1``) is the plant the uncertainty set is drawn around and
     the controllers are designed on, unless ``design`` names other parameters for the
     controllers (``--controller-preset``).  ``uncertainty`` names the set
-    (:data:`UNCERTAINTY_SETS`, default :data:`DEFAULT_UNCERTAINTY`).
+    (:data:`UNCERTAINTY_SETS`, default :data:`DEFAULT_UNCERTAINTY`).  ``bound`` also solves
+    each sample's time-optimal swing-up on each plant structure (``bound_mesh`` its meshes) and
+    reports every swing-up time as a multiple of it (:mod:`furuta.studies.robustness.bound`).
     Returns a :class:`StudyResult`; :func:`furuta.studies.robustness.report.write_outputs`
     writes its markdown table, a JSON summary and PNG plots.
     """
@@ -217,6 +231,12 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
     t0 = time.perf_counter()
     grid = run_grid(samples, packed, plants, sensors, t_final)
     say(f"  done in {time.perf_counter() - t0:.1f} s")
+    bounds = {}
+    if bound:
+        say(f"robustness: the time-optimal swing-up of each sample ({len(samples)} x "
+            f"{len(plants)} solves, about a second each, cached)")
+        bounds = {kind: sample_bounds(samples, kind, nominal, mesh=bound_mesh, say=say)
+                  for kind in plants}
     results, metrics = [], {}
     for i, kind in enumerate(plants):
         for j, sc in enumerate(controllers):
@@ -224,7 +244,7 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
             row = {"label": sc.label, "controller": sc.name, "gains": sc.gains,
                    "model_changes": sc.model_changes,
                    "compensate_damping": sc.compensate_damping, "plant": kind,
-                   **summarize(met)}
+                   **summarize(met, bounds=bounds.get(kind))}
             results.append(row)
             metrics[(sc.label, kind)] = met
             say(f"  {kind:5s} {sc.label:30s} success {row['success_rate']:6.1%} "
@@ -236,8 +256,11 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
                 **({} if design is None else {"controller_design": design.as_dict()}),
                 "sensors": dict(sensors.__dict__), "uncertainty": description,
                 "default_gains": dict(DEFAULT_GAINS),
-                "uncertainty_set": uncertainty}
-    return StudyResult(settings=settings, results=results, metrics=metrics, samples=samples)
+                "uncertainty_set": uncertainty,
+                **({"bounds": {k: [None if np.isnan(v) else float(v) for v in b]
+                               for k, b in bounds.items()}} if bound else {})}
+    return StudyResult(settings=settings, results=results, metrics=metrics, samples=samples,
+                       bounds=bounds)
 
 
 def _sayer(progress: bool) -> Callable[[str], None]:
