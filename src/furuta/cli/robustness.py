@@ -73,7 +73,7 @@ def register(subparsers) -> None:
                         "first set, centred on qube-servo-2, docs/robustness.md)")
     p.add_argument("--bound", action="store_true",
                    help="also solve each sample's time-optimal swing-up (furuta optimal, about "
-                        "1 s a sample and plant, cached) and give every swing-up time as a "
+                        "4 s a sample and plant, cached) and give every swing-up time as a "
                         "multiple of it")
     add_preset_file_option(p)  # the nominal plant of the study (default: the set's preset)
     add_controller_preset_options(p)
@@ -117,9 +117,9 @@ def validate_robustness(args) -> SimpleNamespace:
 
 
 #: ``--bound`` without ``--yes``: at most this many time-optimal solves, about
-#: ``BOUND_SECONDS`` each on one core (docs/optimal.md, the batch cost)
+#: ``BOUND_SECONDS`` each on one core (docs/optimal.md: two solves a sample from its own start)
 BOUND_LIMIT = 2000
-BOUND_SECONDS = 1.0
+BOUND_SECONDS = 4.0
 
 
 def gain_set_controllers(specs: list[str]) -> list[StudyController]:

@@ -3,11 +3,14 @@
 ``furuta robustness --bound`` solves, for every sample of the uncertainty set and each plant
 structure, the minimum-time swing-up from the sample's own start state under the same limits
 (:func:`furuta.studies.optimal.time_optimal_batch`: ``|V| <= v_max``, the 135 deg arm limit, the
-sample's parameters, warm-started from the nominal's solution; about a second a sample on one
-core, cached on disk).  A controller's swing-up time on a sample is then read as a multiple of
-that sample's bound (issue 14: "median swing-up time at most 2x the time-optimal bound of its
-own plant sample").  A sample the optimizer cannot swing up within the limits gets no bound
-(``nan``) and is counted: no controller can succeed there either, unless the solver failed.
+sample's parameters, warm-started from the nominal's solution and its mirror image: two IPOPT
+solves, about 4 s a sample on one core, cached on disk).  A controller's swing-up time on a
+sample is then read as a multiple of that sample's bound (issue 14: "median swing-up time at
+most 2x the time-optimal bound of its own plant sample").  The solver finds local optima, so a
+bound is the best swing-up it found (within 0.5 % of a cold solve on the samples checked in
+``tests/test_robustness_bound.py``).  A sample the optimizer cannot swing up within the
+limits gets no bound (``nan``) and is counted: no controller can succeed there either, unless
+the solver failed.
 """
 
 from __future__ import annotations

@@ -234,7 +234,7 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
     bounds = {}
     if bound:
         say(f"robustness: the time-optimal swing-up of each sample ({len(samples)} x "
-            f"{len(plants)} solves, about a second each, cached)")
+            f"{len(plants)} problems, about 4 s each, cached)")
         bounds = {kind: sample_bounds(samples, kind, nominal, mesh=bound_mesh, say=say)
                   for kind in plants}
     results, metrics = [], {}
