@@ -156,3 +156,24 @@ def test_controller_preset_conflicts(capsys, tmp_path, args, words):
     code = check(args)
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and words in err[0], err
+
+
+@pytest.mark.parametrize("name", ["tecs-measured", "tecs-energy-measured"])
+def test_the_shipped_tuned_sets_swing_up_the_identified_qube(name, capsys):
+    """The gain sets ``furuta tune`` found on the measured set (docs/tuning.md) ship with their
+    record, and swing up the unit they were tuned around, with its hardware effects and
+    encoders, faster than the registry gains do (the record's own held-out figures are
+    re-measured by the tune tests' independent-evaluation check on a small run)."""
+    from furuta.studies.tune.gainset import NAMED
+
+    gs = NAMED[name]
+    assert gs.record["held_out"]["success_rate"] == 1.0 and gs.record["uncertainty_set"] == \
+        "measured" and gs.record["command"].startswith("furuta tune --uncertainty measured")
+    base = ["simulate", "--preset", "qube-servo-3-identified", "--fidelity", "realistic",
+            "--rate", "500", "--t-final", "8", "--json"]
+    assert main([*base, "--gains", name]) == 0
+    tuned = json.loads(capsys.readouterr().out)
+    assert main([*base, "--controller", gs.controller]) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert tuned["balanced"] and tuned["status"] == "ok"
+    assert tuned["caught_at"] < 1.4 and tuned["caught_at"] < default["caught_at"]

@@ -74,7 +74,18 @@ def _robust(kind: str) -> GainSet:
                    {"source": "docs/robustness.md, 'A more robust TECS'"})
 
 
-#: the named gain sets (``--gains NAME``): the robustness study's robust TECS variants
+def _shipped(name: str) -> GainSet:
+    """A gain set that ``furuta tune`` found and the package ships (``data/gains-NAME.json``,
+    with its record: the command, the training and held-out success)."""
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(__file__))), "data",
+                        f"gains-{name}.json")
+    with open(path, encoding="utf-8") as f:
+        return from_dict(json.load(f), f"the shipped gain set {name}")
+
+
+#: the named gain sets (``--gains NAME``): the robustness study's robust TECS variants, and
+#: the gains ``furuta tune`` found on the measured set for the paper's law (25) and for the
+#: energy-targeted TECS (100 % of 200 held-out samples each, docs/tuning.md)
 NAMED: dict[str, GainSet] = {
     "tecs-robust": _robust("gentle"),
     "tecs-robust-strong": _robust("strong"),
@@ -108,6 +119,10 @@ def from_dict(d, where: str) -> GainSet:
     record = {k: v for k, v in d.items()
               if k not in ("format", "name", "controller", "gains", "units")}
     return GainSet(controller, out, str(d.get("name") or ""), record)
+
+
+for _name in ("tecs-measured", "tecs-energy-measured"):
+    NAMED[_name] = _shipped(_name)
 
 
 def load_gain_set(spec: str) -> GainSet:
