@@ -49,9 +49,18 @@ def test_json_metrics_of_the_default_swing_up(capsys):
     assert len(lines) == 1
     m = strict_json(lines[0])
     assert set(METRIC_KEYS) | {"controller", "plant", "preset"} <= set(m)
-    assert (m["controller"], m["plant"], m["preset"]) == ("tecs+lqr", "paper", "qube-servo-2")
-    # TECS (kappa = -1.5, k_theta = 49.5) swings the QUBE-Servo 2 up and the LQR holds it
+    assert (m["controller"], m["plant"], m["preset"]) == ("tecs-energy+lqr", "paper",
+                                                          "qube-servo-2")
+    # the energy-targeted TECS (the default since issue 14) swings the QUBE-Servo 2 up and the
+    # LQR holds it, in about a quarter of the time the paper's gains take (below)
     assert m["status"] == "ok" and m["balanced"] is True
+    assert 1.0 < m["caught_at"] < 2.5 and m["swings"] >= 2
+    assert abs(abs(m["final_state"][1]) - np.pi) < 0.05
+    # the paper's law (25) with the paper's gain magnitudes, one flag away
+    rc, out, err = run(capsys, "simulate", "--controller", "tecs+lqr", "--alpha0", "0.1",
+                       "--t-final", "8", "--json")
+    m = strict_json(out.strip())
+    assert rc == 0 and m["controller"] == "tecs+lqr" and m["balanced"] is True
     assert 5.0 < m["caught_at"] < 7.5 and m["swings"] >= 4
     assert abs(abs(m["final_state"][1]) - np.pi) < 0.05
 

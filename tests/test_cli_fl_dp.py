@@ -8,7 +8,8 @@ ROBUST = ["--kappa", "-2", "--k-theta", "65", "--catch", "0.4", "--fl-dp", "1.5e
 
 
 def _metrics(capsys, *args):
-    assert main(["simulate", "--json", "--set", "Dp=5e-5", *args]) == 0
+    assert main(["simulate", "--controller", "tecs+lqr", "--json", "--set", "Dp=5e-5",
+                 *args]) == 0
     return json.loads(capsys.readouterr().out)
 
 

@@ -304,7 +304,7 @@ def run_cli(capsys, *args):
 
 
 @pytest.mark.parametrize("args,msg", [
-    (["--k-theta", "-1"], "k_theta must be >= 0"),
+    (["--controller", "tecs+lqr", "--k-theta", "-1"], "k_theta must be >= 0"),
     (["--kappa", "nan"], "not a finite number"),
     (["--kappa", "abc"], "not a number"),
     (["--catch", "0"], "catch must be in (0, 3.14159), got 0"),

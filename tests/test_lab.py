@@ -218,7 +218,9 @@ def test_bad_messages_get_an_error_and_the_page_goes_on(app):
         assert "not binary" in ws.receive_json()["message"]
         ws.send_text(json.dumps({"type": "configure", "settings": {"t_final": 0.2}}))
         m, _ = receive_until(ws, "configured")
-        assert m["command"] == ["furuta", "simulate", "--t-final", "0.2"]
+        # the lab starts from the paper's law, simulate's default is the energy TECS
+        assert m["command"] == ["furuta", "simulate", "--controller", "tecs+lqr", "--t-final",
+                                "0.2"]
 
 
 def test_each_page_has_its_own_run_and_csv(app):

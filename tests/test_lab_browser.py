@@ -143,7 +143,8 @@ def test_the_controls_come_from_the_gains_and_the_url_holds_the_experiment(lab):
         assert (box.get_attribute("min") is None) == (info.lo is None)
     assert page.locator("#gain-af_k").count() == 0  # astrom's gain: not this controller's
     expect(page.locator("#command")).to_have_text(
-        "furuta simulate --kappa -1.2 --fidelity realistic --seed 3 --t-final 5 "
+        "furuta simulate --controller tecs+lqr --kappa -1.2 --fidelity realistic --seed 3 "
+        "--t-final 5 "
         "--x0 0 0.3 0 0 --output run.csv")
     page.fill("#gain-k_theta", "40")
     page.press("#gain-k_theta", "Enter")
@@ -246,6 +247,10 @@ def test_the_stop_button_leaves_the_virtual_qube_at_0_v_with_the_amplifier_off(l
         page.click("#stop")
         expect(page.locator("#qube-state")).to_have_text(
             "QUBE: safely stopped, 0 V, amplifier off", timeout=TIMEOUT)
+        # the page can show the stop before the loop's thread has handed its log over
+        while not run.done:
+            assert time.monotonic() < deadline + TIMEOUT / 1000, run.phase
+            time.sleep(0.01)
         if run.log.stop_reason != "hil_error":
             break
         # a loaded machine starved the loop past the deadman's 100 ms before the click: a

@@ -129,7 +129,8 @@ def test_the_settings_become_the_simulate_command_line_they_mean():
                  gains=(("kappa", -1.2), ("arm_limit", math.radians(90.0)),
                         ("kick_voltage", 0.5)))
     argv = settings_argv(s, "simulate")
-    assert argv == ["simulate", "--kappa", "-1.2", "--arm-limit", "90", "--kick", "0.5", "0",
+    assert argv == ["simulate", "--controller", "tecs+lqr", "--kappa", "-1.2", "--arm-limit", "90",
+                    "--kick", "0.5", "0",
                     "--fidelity", "realistic", "--rate", "500", "--substeps", "2", "--seed", "9",
                     "--t-final", "2.5", "--x0", "0", "0.3", "0", "-0.1"]
     args = _parsers()[""].parse_args(argv)
@@ -137,8 +138,10 @@ def test_the_settings_become_the_simulate_command_line_they_mean():
     plan = plan_simulation(s)
     assert plan.controller.arm_limit == pytest.approx(math.radians(90.0), rel=1e-15)
     assert plan.n == 1250 and plan.rate == 500.0 and plan.x0 == s.x0
-    assert settings_argv(Settings(gains=(("arm_limit", 0.0),)), "simulate")[1] == "--no-arm-limit"
-    assert settings_argv(DEFAULT_SETTINGS, "simulate") == ["simulate", "--t-final", "10"]
+    assert settings_argv(Settings(gains=(("arm_limit", 0.0),)), "simulate")[3] == "--no-arm-limit"
+    # the lab starts from the paper's law; simulate's own default is the energy TECS
+    assert settings_argv(DEFAULT_SETTINGS, "simulate") == ["simulate", "--controller", "tecs+lqr",
+                                                           "--t-final", "10"]
 
 
 def test_the_simulate_checks_refuse_what_the_messages_let_through():

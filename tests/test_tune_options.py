@@ -24,7 +24,8 @@ ROBUST = ["--kappa", "-2", "--k-theta", "65", "--catch", "0.4", "--fl-dp", "1.5e
 
 
 def _simulate(capsys, *args) -> dict:
-    assert main(["simulate", "--json", "--t-final", "6", "--set", "Dp=5e-5", *args]) == 0
+    assert main(["simulate", "--controller", "tecs+lqr", "--json", "--t-final", "6", "--set",
+                 "Dp=5e-5", *args]) == 0
     out = json.loads(capsys.readouterr().out)
     out.pop("controller_preset", None)
     return out
@@ -127,8 +128,8 @@ def test_sweep_and_robustness_design_on_the_controller_preset(capsys, tmp_path):
     runs = {}
     for name, extra in (("plain", []), ("same", ["--controller-preset", "qube-servo-2"]),
                         ("qs3", ["--controller-preset", "qube-servo-3"])):
-        assert main(["robustness", "--samples", "3", "--plants", "paper", "--json",
-                     *extra]) == 0
+        assert main(["robustness", "--uncertainty", "v1", "--samples", "3", "--plants",
+                     "paper", "--json", *extra]) == 0
         runs[name] = json.loads(capsys.readouterr().out)
     key = [(r["label"], r["successes"], r["settle_time"]["median"])
            for r in runs["plain"]["results"]]

@@ -68,11 +68,12 @@ def no_simulation(monkeypatch):
 def test_a_huge_gain_is_refused_with_the_limit_and_the_limit_runs(capsys):
     """kappa = 1e308 used to end in a TypeError while printing the summary (rms V None), then
     in a run diverged at its first sample (the law's arithmetic overflowed to nan)."""
-    refused(capsys, "simulate", "--t-final", "2", "--kappa", "1e308",
+    refused(capsys, "simulate", "--controller", "tecs+lqr", "--t-final", "2", "--kappa", "1e308",
             words=("kappa", "1e+09", "1e+308"))
     refused(capsys, "sweep", "--param", "k_theta=1:1e10:2", "--out", "x",
             words=("k_theta", "1e+09"))
-    rc, out, err = run(capsys, "simulate", "--t-final", "2", "--kappa", "-1e9", "--json")
+    rc, out, err = run(capsys, "simulate", "--controller", "tecs+lqr", "--t-final", "2",
+                       "--kappa", "-1e9", "--json")
     assert rc == 0 and "Traceback" not in err
     summary = json.loads(out)
     assert summary["diverged_at"] is None and summary["peak_abs_voltage"] == pytest.approx(10.0)
@@ -313,7 +314,7 @@ def test_identify_refuses_a_fit_too_long_unless_yes(capsys, monkeypatch):
 def test_a_negative_value_in_exponent_form_is_a_value(capsys):
     """argparse took -1.5e-3 for an option ("expected one argument")."""
     refused(capsys, "simulate", "--fl-dp", "-1.5e-3", words=("--fl-dp", ">= 0"))
-    assert check(["simulate", "--kappa", "-1.5e0"]) == 0
+    assert check(["simulate", "--controller", "tecs+lqr", "--kappa", "-1.5e0"]) == 0
 
 
 def test_a_bare_hw_is_one_line(capsys):

@@ -16,6 +16,15 @@ DEFAULT_RATE = 1000.0
 #: the QUBE-Servo's arm travel before its encoder cable is strained [deg]: +-135 deg is the
 #: software stop of Quanser's QUBE-Servo courseware swing-up models.
 ARM_LIMIT_DEG = 135.0
+
+#: what ``furuta simulate``, ``furuta run`` and the lab run without ``--controller``: the
+#: energy-targeted TECS (law (25) with an energy target and damping compensation,
+#: docs/tecs-energy.md), 99.5 % successful with its registry gains on the held-out sample of the
+#: measured uncertainty set (docs/tuning.md), where the paper's law with the paper's gains
+#: reaches 88 %.  ``--controller tecs+lqr`` is the paper's law (25), the default of
+#: ``furuta sweep`` and ``furuta tune`` (whose gain grids are about it) and of the library's
+#: ``furuta.simulate()``.
+DEFAULT_CONTROLLER = "tecs-energy+lqr"
 ARM_LIMIT = math.radians(ARM_LIMIT_DEG)
 
 #: the supervisor hands over to the balance LQR when ``|wrap(alpha - pi)| < CATCH`` [rad]

@@ -105,9 +105,14 @@ def check_repeats(args) -> None:
 
 
 # ---- the controller's options -----------------------------------------------------------------
-def no_effect(flag: str, name: str) -> CLIError:
-    return CLIError(f"{flag} has no effect on --controller {name}: leave it out, or choose a "
-                    "controller that uses it")
+def no_effect(flag: str, name: str, args=None) -> CLIError:
+    """``flag`` is not read by controller ``name``; when the controller is the command's
+    default (no ``--controller``), say so and name the paper's law."""
+    hint = ""
+    if args is not None and not given(args, "controller") and name != "tecs+lqr":
+        hint = " (the default controller; --controller tecs+lqr is the paper's law (25))"
+    return CLIError(f"{flag} has no effect on --controller {name}{hint}: leave it out, or "
+                    "choose a controller that uses it")
 
 
 #: where :func:`apply_gain_set` records the keys that a gain set gave
@@ -154,22 +159,22 @@ def check_controller_options(args) -> None:
     for key, (_, info) in GAINS.items():
         if info.cli and getattr(args, key, None) is not None and key not in used:
             from_set = gain_set_flag(args, key)
-            raise no_effect(f"{key} of {from_set}" if from_set else info.flag, name)
+            raise no_effect(f"{key} of {from_set}" if from_set else info.flag, name, args)
     if getattr(args, "no_arm_limit", False) and getattr(args, "arm_limit", None) is not None:
         raise CLIError("--arm-limit and --no-arm-limit both set the arm limit: give one "
                        f"(--arm-limit DEG, or --no-arm-limit for none; default "
                        f"{ARM_LIMIT_DEG:g} deg)")
     if given(args, "kick") and "kick_voltage" not in used:
-        raise no_effect("--kick", name)
+        raise no_effect("--kick", name, args)
     if getattr(args, "lqr_q", None) is not None and "lqr_r" not in used:
-        raise no_effect("--lqr-q", name)
+        raise no_effect("--lqr-q", name, args)
     if not reads_model(name):
         for dest, flag in (("compensate_damping", "--compensate-damping"), ("fl_dp", "--fl-dp"),
                            ("controller_plant", "--controller-plant"),
                            ("controller_preset", "--controller-preset"),
                            ("controller_preset_file", "--controller-preset-file")):
             if given(args, dest):
-                raise no_effect(flag, name)
+                raise no_effect(flag, name, args)
             if dest == "fl_dp" and gain_set_flag(args, dest):
                 raise no_effect(f"fl_dp of {gain_set_flag(args, dest)}", name)
 

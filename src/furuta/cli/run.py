@@ -31,7 +31,7 @@ from furuta.cli.hardware_common import (
     signs,
     write_outputs,
 )
-from furuta.constants import ARM_LIMIT_DEG
+from furuta.constants import ARM_LIMIT_DEG, DEFAULT_CONTROLLER
 from furuta.hardware import ControllerPolicy, HardwareError, Limits, Session, host_sensors
 from furuta.hardware.loop import OVERSPEED, START_KICK
 from furuta.sim.result import SimulationError
@@ -46,7 +46,7 @@ def register(sub) -> None:
     add_hardware_options(p, confirm_help="do not ask for confirmation, and start even if the "
                                          "pendulum is not hanging at rest")
     add_plant_options(p)
-    add_controller_options(p)
+    add_controller_options(p, default=DEFAULT_CONTROLLER)
     g = p.add_argument_group("run")
     g.add_argument("--t-final", type=_positive, default=DEFAULT_T_FINAL,
                    help=f"duration [s] (default {DEFAULT_T_FINAL:g})")

@@ -33,6 +33,7 @@ from furuta.cli.common import (
     resolve_params,
     write_files,
 )
+from furuta.constants import DEFAULT_CONTROLLER
 from furuta.sim.result import SimulationError
 from furuta.sim.single import simulate
 from furuta.viz.animation import AnimationError, animate, check_animation_path
@@ -45,7 +46,7 @@ OUTPUTS = (("output", (".csv", ".npz"), "--output"), ("plot", (".png", ".svg", "
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate one closed-loop run")
     add_plant_options(p)
-    add_controller_options(p)
+    add_controller_options(p, default=DEFAULT_CONTROLLER)  # the run's default too
     g = p.add_argument_group("run")
     g.add_argument("--x0", nargs=4, type=_number, metavar=("TH", "AL", "THD", "ALD"),
                    help="initial state [rad, rad, rad/s, rad/s]")

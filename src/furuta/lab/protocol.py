@@ -71,7 +71,7 @@ class Settings:
     """
 
     target: str = "sim"
-    controller: str = "tecs+lqr"
+    controller: str = "tecs+lqr"  # the lab tunes the paper's law first
     preset: str = "qube-servo-2"
     plant: str = "paper"
     fidelity: str | None = None
