@@ -29,8 +29,7 @@ def sample_bounds(samples: UncertaintySet, plant: str, nominal: Params | None = 
     """``t_min`` [s] of each sample on ``plant`` from its start state (``nan`` where IPOPT
     found no swing-up); ``nominal`` is the plant the warm start is solved for, ``mesh`` the
     collocation meshes (default the optimizer's)."""
-    # lazy: CasADi (a large import) only when bounds are asked for
-    from furuta.studies.optimal import DEFAULT_MESH, time_optimal_batch
+    from furuta.studies.optimal import DEFAULT_MESH, time_optimal_batch  # lazy: CasADi
 
     n = len(samples)
     step = max(1, n // 10)
