@@ -147,6 +147,7 @@ COMMANDS = {
                  opt("--time", st.sampled_from(["0:1", ":1", "1:", "2:1", "a:b", "", "1"])),
                  opt("--validate", PATH | st.just("{tmp}/rec.csv")),
                  opt("--stop-zone", NUMBER), opt("--horizon", SMALL | NUMBER),
+                 opt("--past", SMALL | NUMBER),
                  opt("--holdout-every", COUNT), opt("--bootstrap", COUNT), opt("--seed", NUMBER),
                  opt("--compare", st.sampled_from(["qube-servo-2", "qube-servo-3:ideal",
                                                    "nope", "qube-servo-2:nope", ""])),

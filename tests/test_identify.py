@@ -128,3 +128,50 @@ def test_arm_held_record_fits_the_pendulum_and_knows_the_motor_is_invisible():
     assert set(res.held) == {"tau_cr", "kt"}  # the arm and the motor do not show
     assert res.values["Jp"] == pytest.approx(TRUE.Jp, rel=0.005)
     assert res.values["Dp"] == pytest.approx(TRUE.Dp, rel=0.2)
+
+
+def test_evaluation_windows_start_every_stride_and_keep_out_of_the_fit():
+    """Held-out predictions start every ``stride`` seconds (overlapping windows: every
+    prediction point of a held-out block is used), each after ``past`` seconds of data; what
+    they predict is never inside a fit window."""
+    t = np.arange(0.0, 10.0, 0.002)
+    rec = Record(name="sine", t=t, theta=0.3 * np.sin(2.0 * t), alpha=0.05 * np.sin(11.0 * t),
+                 voltage=np.zeros(t.size))
+    data = Data.of([rec])
+    fit, ev = build_windows(data, 0.5, 2.0, 5, (False,), past=0.1, stride=0.04)
+    _, back_to_back = build_windows(data, 0.5, 2.0, 5, (False,), past=0.1, stride=0.2)
+    _, long_past = build_windows(data, 0.5, 2.0, 5, (False,), past=0.3, stride=0.04)
+    point = ev.start + ev.past
+    assert np.all(ev.past == 50) and np.all(long_past.past == 150)
+    assert np.all(ev.length - ev.past == 101)  # 0.2 s of prediction after the past
+    steps = np.diff(t[point])
+    assert np.allclose(steps[steps < 0.3], 0.04)  # inside a block; blocks are 2.5 s apart
+    assert len(ev) == 4 * len(back_to_back) == 32  # 8 instead of 2 per held-out 0.5 s block
+    fitted = np.zeros(t.size, dtype=bool)
+    for s, n in zip(fit.start, fit.length, strict=True):
+        fitted[s:s + n] = True
+    for p, s, n in zip(point, ev.start, ev.length, strict=True):
+        assert not fitted[p + 1:s + n].any()
+
+
+def test_a_replica_of_the_recorded_pendulum_swing_is_predicted_at_the_quantization_floor():
+    """The QS3 free swing of ``tests/data/qube`` (arm held, 8.4 s at 250 Hz, 3.5 deg falling
+    to 2.3 deg) made again by the model from its identified values: the fit recovers them, and
+    held out the model predicts 100 ms ahead at the encoder's floor, under half the error of the
+    ``qube-servo-2`` preset (whose thin-rod Jp is 29 % high).  On the real record the same fit
+    stays above that floor (tests/test_identify_cli.py)."""
+    unit = TRUE.with_(Jp=2.575e-5, Dp=1.45e-5, tau_cp=0.0)
+    swing = synthetic_record(unit.with_(Jr=1e3), duration=8.356, rate=250.0, amplitude=0.0,
+                             center=0.0, x0=(0.0, 0.0193, 0.0, 0.652))
+    rec = Record(name="replica", t=swing.t, theta=np.full(swing.samples, np.nan),
+                 alpha=swing.alpha, voltage=np.zeros(swing.samples), arm_held=True,
+                 counts=2048)
+    qs2, _ = apply_fidelity(get_preset("qube-servo-2"), "ideal")
+    res = identify([rec], base=TRUE.with_(tau_cp=0.0), fit=("Jp", "Dp", "alpha_offset"),
+                   horizon=1.0, holdout_every=2, bootstrap_draws=20, compare={"qs2": qs2})
+    assert res.values["Jp"] == pytest.approx(unit.Jp, rel=0.005)
+    assert res.values["Dp"] == pytest.approx(unit.Dp, rel=0.1)
+    assert res.fit_info["rms_residual_rad"] < 1.02 * Q_FLOOR
+    after, preset = res.errors["after"]["100ms"]["alpha"], res.errors["qs2"]["100ms"]["alpha"]
+    assert after < 1.15 * Q_FLOOR
+    assert after < 0.5 * preset

@@ -19,8 +19,9 @@ from furuta.plant.params import (
     read_preset_file,
 )
 from furuta.sim.fidelity import apply_fidelity
-from furuta.studies.identify import RecordError, read_record, synthetic_record
+from furuta.studies.identify import RecordError, identify, read_record, synthetic_record
 from furuta.studies.identify.data import impacts
+from furuta.studies.identify.fit import ALL_FREE
 
 QUBE = Path(__file__).parent / "data" / "qube"
 TRUE, _ = apply_fidelity(get_preset("qube-servo-3"), "realistic")
@@ -166,6 +167,29 @@ def test_free_oscillation_gives_the_pendulum_inertia(capsys):
     assert "kt" not in doc["fitted"]
 
 
+def test_free_oscillation_fit_is_at_the_floor_of_the_record():
+    """Held out, the pendulum model identified from the real free swing predicts as well as the
+    fit with every parameter the record informs free (the floor), and better than the
+    ``qube-servo-2`` preset; no model of the family reaches half the preset's error on this
+    record: a part of the swing (its envelope flattens and steepens by turns) is not in the
+    model, and it is common to all of them (docs/identification.md)."""
+    rec = read_record(QUBE / "qube3_pendulum_free_oscillation.csv")
+    base, _ = apply_fidelity(get_preset("qube-servo-3"), "realistic", tau_cp=0.0)
+    qs2, _ = apply_fidelity(get_preset("qube-servo-2"), "ideal")
+    err = {}
+    for label, names in (("identified", ("Jp", "Dp", "alpha_offset")),
+                         ("floor", (*ALL_FREE, "alpha_offset"))):
+        res = identify([rec], base=base, fit=names, horizon=1.0, holdout_every=2,
+                       bootstrap_draws=20, compare={"qs2": qs2})
+        err[label] = res.errors["after"]["100ms"]["alpha"]
+        err[f"qs2 vs {label}"] = res.errors["qs2"]["100ms"]["alpha"]
+    q = 2 * math.pi / 2048 / math.sqrt(12)
+    assert err["identified"] <= 1.1 * err["floor"]
+    assert err["identified"] < 0.65 * err["qs2 vs identified"]
+    assert 0.5 * err["qs2 vs floor"] < err["floor"]
+    assert err["floor"] > 1.3 * q  # above the encoder's floor, unlike the replica's
+
+
 def test_every_study_command_takes_a_preset_file(capsys, tmp_path):
     """simulate, sweep, run, robustness and reproduce share one --preset-file option: a bad
     file is refused while the command line is read (one line, exit 2)."""
@@ -189,3 +213,15 @@ def test_reproduction_runs_its_hardware_like_runs_on_a_preset_file(tmp_path):
     # the file's own hardware terms survive the realistic fidelity (tau_cp would become 6.1e-6)
     assert (params.tau_cp, params.Jr) == (0.0, 1.3e-4)
     assert ctx.params(plain)[1] == get_preset("paper-undamped")  # the paper's runs unchanged
+
+
+def test_past_is_the_observer_s_past_and_is_bounded(capsys, log):
+    """``--past S``: the held-out predictions' state estimate uses S seconds of data (it is
+    recorded in the output); below four samples or above the longest record is one line."""
+    rc, text, err = run(capsys, "identify", log, "--fit", "Dp", "--bootstrap", "3",
+                        "--past", "0.2", "--json")
+    assert rc == 0, err
+    assert json.loads(text)["fit"]["observer_past_s"] == 0.2
+    for bad, words in (("1e-4", "shorter than four samples"), ("1e4", "longer than the longest")):
+        rc, _, err = run(capsys, "identify", log, "--past", bad)
+        assert rc == 2 and "--past" in err and words in err and len(err.splitlines()) == 1

@@ -33,6 +33,7 @@ from furuta.studies.identify import (
 )
 from furuta.studies.identify.data import STOP_ZONE, parse_span
 from furuta.studies.identify.report import preset_document, summary_lines, write_outputs
+from furuta.studies.identify.windows import PAST
 
 
 def register(sub) -> None:
@@ -75,6 +76,9 @@ def register(sub) -> None:
     f = p.add_argument_group("fit")
     f.add_argument("--horizon", type=_positive, default=0.5, metavar="S",
                    help="length of a fit window [s] (default 0.5)")
+    f.add_argument("--past", type=_positive, default=PAST, metavar="S",
+                   help="seconds of data before each held-out prediction point from which "
+                        f"every compared model estimates its state (default {PAST:g})")
     f.add_argument("--holdout-every", type=int, default=5, metavar="N",
                    help="hold every N-th block of a record out of the fit (default 5; 0: none)")
     f.add_argument("--bootstrap", type=_count, default=200, metavar="N",
@@ -184,6 +188,12 @@ def validate_identify(args) -> SimpleNamespace:
     if args.horizon < 4 * shortest_period:
         raise CLIError(f"--horizon {args.horizon:g} s is shorter than four samples of the "
                        f"records ({4 * shortest_period:.3g} s)")
+    if args.past > longest:
+        raise CLIError(f"--past {args.past:g} s is longer than the longest record "
+                       f"({longest:.3g} s)")
+    if args.past < 4 * shortest_period:
+        raise CLIError(f"--past {args.past:g} s is shorter than four samples of the records "
+                       f"({4 * shortest_period:.3g} s)")
     samples = sum(r.samples for r in (*records, *validate))
     if samples > IDENTIFY_LIMIT and not args.yes:
         raise CLIError(f"the records hold {fmt_count(samples)} samples, a fit of about "
@@ -200,7 +210,7 @@ def cmd_identify(args, plan) -> int:
                        horizon=args.horizon, validate=plan.validate,
                        stop_zone=math.radians(args.stop_zone),
                        holdout_every=args.holdout_every, bootstrap_draws=args.bootstrap,
-                       seed=args.seed, compare=plan.compare, say=say)
+                       seed=args.seed, compare=plan.compare, past=args.past, say=say)
         res.params()  # the identified values must make a valid parameter set
     except (IdentifyError, RecordError) as exc:
         raise CLIError(str(exc)) from None

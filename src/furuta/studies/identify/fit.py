@@ -47,8 +47,10 @@ from furuta.studies.identify.data import STOP_ZONE, Record, impacts
 from furuta.studies.identify.problem import Problem, bootstrap, bounds, scales
 from furuta.studies.identify.windows import (
     EVAL_HORIZON,
+    EVAL_STRIDE,
     EXTRA,
     LEADS,
+    PAST,
     Data,
     Predictor,
     build_windows,
@@ -78,6 +80,10 @@ FEW_WINDOWS = 10
 MIN_BOOTSTRAP = 3
 #: an input delay below this many sample periods after the first round is taken as none
 NO_DELAY = 0.1
+#: at most this many held-out prediction points at the dense stride; beyond, they are taken
+#: back to back (each costs an observer fit per model evaluated, and the spread of the error
+#: is small by then)
+EVAL_POINTS = 600
 
 
 class IdentifyError(ValueError):
@@ -148,8 +154,8 @@ def _rms(sol) -> float:
 
 def prediction_errors(pred: Predictor, values: dict, predicted: bool = False) -> dict:
     """RMS error [rad] of each angle at the lead times :data:`LEADS` over the evaluation windows
-    of ``pred``: the model of ``values`` estimates each window's state from its past
-    (:data:`~furuta.studies.identify.windows.PAST`), then predicts.  With ``predicted`` the
+    of ``pred``: the model of ``values`` estimates each window's state from its past (the
+    ``past`` of :func:`identify`), then predicts.  With ``predicted`` the
     predictions themselves are returned too."""
     if not len(pred.w):
         return {}
@@ -198,13 +204,17 @@ def identify(records: list[Record], *, base: Params, plant: str = "paper",
              validate: list[Record] | None = None, stop_zone: float = STOP_ZONE,
              holdout_every: int = 5, bootstrap_draws: int = 200, seed: int = 0,
              max_nfev: int = 40, compare: dict[str, Params] | None = None,
+             past: float = PAST, eval_stride: float | None = None,
              say=None) -> Identification:
     """Fit ``fit`` to ``records`` by multi-step prediction error (module docstring).
 
     ``base`` gives the starting values and every parameter that is not fitted; ``validate``
     records are only predicted (with the starting and the fitted values), never fitted;
     ``compare`` adds the held-out prediction errors of other parameter sets, by label (with
-    the fitted input delay and pendulum-encoder offset).
+    the fitted input delay and pendulum-encoder offset); ``past`` [s] of data before each
+    held-out prediction point estimate the evaluated model's state, and a held-out prediction
+    starts every ``eval_stride`` seconds (:mod:`furuta.studies.identify.windows`; default
+    :data:`EVAL_STRIDE`, or back to back where that would make more than :data:`EVAL_POINTS`).
     """
     say = say or (lambda s: None)
     validate = list(validate or [])
@@ -212,10 +222,17 @@ def identify(records: list[Record], *, base: Params, plant: str = "paper",
         raise IdentifyError("no records to fit")
     if not (math.isfinite(horizon) and horizon > 0):
         raise IdentifyError(f"--horizon must be a positive number of seconds, got {horizon}")
+    for label, v in (("past", past), ("eval_stride", eval_stride or EVAL_STRIDE)):
+        if not (math.isfinite(v) and v > 0):
+            raise IdentifyError(f"{label} must be a positive number of seconds, got {v}")
     all_recs = [*records, *validate]
     data = Data.of(all_recs)
     flags = tuple([False] * len(records) + [True] * len(validate))
-    wfit, weval = build_windows(data, horizon, stop_zone, holdout_every, flags)
+    stride = eval_stride or EVAL_STRIDE
+    wfit, weval = build_windows(data, horizon, stop_zone, holdout_every, flags, past, stride)
+    if eval_stride is None and len(weval) > EVAL_POINTS:  # a long record: points to spare
+        stride = EVAL_HORIZON
+        weval = build_windows(data, horizon, stop_zone, holdout_every, flags, past, stride)[1]
     if not len(wfit):
         raise IdentifyError("no usable fit window: the records are too short, or every "
                             f"stretch touches an end stop (|theta| > "
@@ -337,6 +354,7 @@ def identify(records: list[Record], *, base: Params, plant: str = "paper",
                 "rms_residual_start_rad": rms0,
                 "quantization_floor_rad": float(min(qs) / math.sqrt(12)) if qs else 0.0,
                 "substeps": pred.substeps, "eval_horizon_s": EVAL_HORIZON,
+                "observer_past_s": past, "eval_stride_s": stride,
                 "holdout_every": holdout_every, "bootstrap": bootstrap_draws}
     recs = []
     for i, rec in enumerate(all_recs):

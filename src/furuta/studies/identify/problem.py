@@ -38,6 +38,8 @@ STATE_STEPS = (1e-6, 1e-6, 1e-5, 1e-5)
 HALVINGS = 3
 #: relative singular value below which a direction of a window's states is not used
 RCOND = 1e-3
+#: the start states of each joint: (theta, theta_dot) and (alpha, alpha_dot)
+JOINT_STATES = ((0, 2), (1, 3))
 #: a Gauss-Newton step of a start state larger than this (rad, rad, rad/s, rad/s) is not taken
 MAX_STATE_STEP = np.array([0.05, 0.05, 2.0, 2.0])
 
@@ -189,32 +191,50 @@ class Problem:
     def refine_states(self, z, iterations: int = 2) -> float:
         """Gauss-Newton steps on every window's start state for the parameters ``z``; a step
         is kept for the windows whose squared error it lowers, and halved (up to
-        :data:`HALVINGS` times) for the others.  Returns the RMS residual."""
+        :data:`HALVINGS` times) for the others.  Where the step of all four states fails, each
+        joint's two states take a step of their own: a joint at the edge of sticking in its dry
+        friction can spoil the linearisation of the other's.  Returns the RMS residual."""
         v = self.values(z)
         r = None
         for _ in range(iterations):
             r, Jx = self.state_jacobian(z)
-            step = np.zeros_like(self.x0)
-            for w, Jw, rw in self._blocks(Jx, r):
-                f = self.free[w]
-                if not f.any() or Jw.shape[0] == 0:
-                    continue
-                step[w, f] = state_step(Jw[:, f], rw)[0]
-            old = self.x0.copy()
-            todo = np.ones(len(old), dtype=bool)
-            for _ in range(HALVINGS + 1):  # a step that does not help is halved, and again
-                self.x0 = np.where(todo[:, None], old + step, self.x0)
-                r_new = self._res(self.pred.predict([v], self._x0(v))[0])
-                better = (np.bincount(self.row_window, r_new * r_new, len(old))
-                          < np.bincount(self.row_window, r * r, len(old)))
-                keep = todo & better
-                r = np.where(keep[self.row_window], r_new, r)
-                todo &= ~better
-                self.x0[todo] = old[todo]
+            step = self._steps(Jx, r, np.ones(len(self.x0), dtype=bool), self.free)
+            r, todo = self._take(v, step, r)
+            for cols in JOINT_STATES:
                 if not todo.any():
                     break
-                step *= 0.5
+                free = self.free & np.isin(np.arange(4), cols)[None, :]
+                r, todo = self._take(v, self._steps(Jx, r, todo, free), r)
         return float(np.sqrt(np.mean(r * r))) if r is not None and r.size else 0.0
+
+    def _steps(self, Jx: np.ndarray, r: np.ndarray, which: np.ndarray,
+               free: np.ndarray) -> np.ndarray:
+        """Gauss-Newton steps of the ``free`` states of the windows ``which``."""
+        step = np.zeros_like(self.x0)
+        for w, Jw, rw in self._blocks(Jx, r):
+            f = free[w]
+            if which[w] and f.any() and Jw.shape[0]:
+                step[w, f] = state_step(Jw[:, f], rw)[0]
+        return step
+
+    def _take(self, v: dict, step: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Take ``step`` where it lowers a window's squared error, halving it where it does
+        not; returns the residuals and the windows no step helped."""
+        old = self.x0.copy()
+        todo = np.any(step != 0.0, axis=1)
+        for _ in range(HALVINGS + 1):
+            if not todo.any():
+                break
+            self.x0 = np.where(todo[:, None], old + step, self.x0)
+            r_new = self._res(self.pred.predict([v], self._x0(v))[0])
+            better = (np.bincount(self.row_window, r_new * r_new, len(old))
+                      < np.bincount(self.row_window, r * r, len(old)))
+            keep = todo & better
+            r = np.where(keep[self.row_window], r_new, r)
+            todo &= ~better
+            self.x0[todo] = old[todo]
+            step = step * 0.5
+        return r, todo
 
     # -- parameters with the states eliminated (variable projection) ----------------------
     def projected_residuals(self, z) -> np.ndarray:

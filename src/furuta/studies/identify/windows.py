@@ -2,11 +2,13 @@ r"""Windows of the records, and the model's predictions of them.
 
 Each record's usable stretches (:func:`furuta.studies.identify.data.usable_mask`) are cut into
 *blocks* of ``max(horizon, EVAL_HORIZON)`` seconds.  Every ``holdout_every``-th block is held
-out of the fit; the rest are cut into *fit windows* of ``horizon`` seconds.  Held-out blocks, and
-every block of a record given for validation only, are cut into *evaluation windows* of
-:data:`EVAL_HORIZON` seconds, on which the prediction error at 40, 100 and 200 ms is measured.
-An evaluation window begins :data:`PAST` seconds earlier: from that past alone the model being
-evaluated estimates its state (as a controller's observer would), then predicts.
+out of the fit; the rest are cut into *fit windows* of ``horizon`` seconds.  In held-out blocks,
+and in every block of a record given for validation only, an *evaluation window* of
+:data:`EVAL_HORIZON` seconds starts every :data:`EVAL_STRIDE` seconds (they overlap: every
+prediction point is used, which narrows the spread of the measured error); on them the prediction
+error at 40, 100 and 200 ms is measured.  An evaluation window begins ``past`` (default
+:data:`PAST`) seconds earlier: from that past alone the model being evaluated estimates its state
+(as a controller's observer would), then predicts.
 
 A window is predicted from its estimated start state with the recorded voltages
 (:func:`furuta.studies.identify.kernel.predict_windows`).  A record whose pendulum angle was not
@@ -36,6 +38,8 @@ from furuta.studies.identify.kernel import predict_windows
 EVAL_HORIZON = 0.2
 #: the past [s] from which an evaluation window's state is estimated, with the model evaluated
 PAST = 0.1
+#: evaluation windows of a held-out block start this often [s] (one of the lead times)
+EVAL_STRIDE = 0.04
 #: lead times [s] of the reported prediction errors
 LEADS = (0.04, 0.1, 0.2)
 #: arm inertia [kg m^2] that stands for an arm held fixed (1e7 times the QUBE's)
@@ -129,10 +133,27 @@ def _cut(t: np.ndarray, a: int, b: int, span: float) -> list[tuple[int, int]]:
     return out
 
 
+def _eval_starts(t: np.ndarray, a: int, b: int, stride: float) -> list[tuple[int, int]]:
+    """Evaluation windows ``[i, j]`` of :data:`EVAL_HORIZON` seconds inside ``[a, b]``, one
+    starting every ``stride`` seconds."""
+    out = []
+    t0, i = t[a], a - 1
+    while True:
+        i = max(i + 1, int(np.searchsorted(t, t0 - 1e-9)))  # at least one sample on
+        j = int(np.searchsorted(t, t[i] + EVAL_HORIZON - 1e-9)) if i <= b else b + 1
+        if j > b:
+            return out
+        out.append((i, j))
+        t0 = t[i] + stride
+
+
 def build_windows(data: Data, horizon: float, stop_zone: float, holdout_every: int,
-                  validate: tuple[bool, ...]) -> tuple[Windows, Windows]:
+                  validate: tuple[bool, ...], past: float = PAST,
+                  stride: float = EVAL_STRIDE) -> tuple[Windows, Windows]:
     """``(fit windows, evaluation windows)`` of all records (module docstring);
-    ``validate[i]`` makes record ``i`` evaluation-only."""
+    ``validate[i]`` makes record ``i`` evaluation-only; ``past`` [s] of data before each
+    prediction point estimate the evaluated model's state; an evaluation window starts every
+    ``stride`` seconds of a held-out block."""
     fit: list[tuple] = []
     ev: list[tuple] = []
     block = max(horizon, EVAL_HORIZON)
@@ -160,16 +181,16 @@ def build_windows(data: Data, horizon: float, stop_zone: float, holdout_every: i
                 held_out = validate[i] or (holdout_every > 0
                                            and n_block % holdout_every == holdout_every - 1)
                 n_block += 1
-                span = EVAL_HORIZON if held_out else horizon
-                for wa, wb in _cut(rec.t, ba, bb + 1, span):
-                    if not held_out:
+                if not held_out:
+                    for wa, wb in _cut(rec.t, ba, bb + 1, horizon):
                         if rec.t[wb] - rec.t[wa] >= MIN_FRACTION * horizon:
                             fit.append((g + wa, wb - wa + 1, g, kind, i,
                                         _start_state(rec, wa, a, b), 0))
-                        continue
-                    pa = max(a, int(np.searchsorted(rec.t, rec.t[wa] - PAST - 1e-9)))
+                    continue
+                for wa, wb in _eval_starts(rec.t, ba, min(bb, b - 1), stride):
+                    pa = max(a, int(np.searchsorted(rec.t, rec.t[wa] - past - 1e-9)))
                     if (rec.t[wb] - rec.t[wa] < 0.999 * EVAL_HORIZON
-                            or rec.t[wa] - rec.t[pa] < 0.8 * PAST):
+                            or rec.t[wa] - rec.t[pa] < 0.8 * past):
                         continue
                     ev.append((g + pa, wb - pa + 1, g, kind, i,
                                _start_state(rec, pa, pa, wa + 1), wa - pa))
