@@ -31,6 +31,10 @@ ARM_LIMIT = math.radians(ARM_LIMIT_DEG)
 #: (this project's default; about 11.5 deg, inside the LQR's region of attraction at 10 V)
 CATCH = 0.2
 
+#: ``traj+lqr`` plans its swing-up at this share of the voltage limit, keeping the rest for the
+#: feedback (issue 14 asks for 80-90 %; docs/tracking.md)
+TRACKING_MARGIN = 0.85
+
 #: encoder resolution of the QUBE-Servo 2 and 3, both joints [counts per revolution]
 #: (512-line encoders read in quadrature; paper Sec. 5)
 ENCODER_COUNTS = 2048

@@ -258,12 +258,14 @@ def add_plant_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--substeps", type=_count, default=1, help="RK4 steps per sample")
 
 
-def add_controller_options(p: argparse.ArgumentParser, default: str = "tecs+lqr") -> None:
-    """The controller group: ``--controller``, one flag per documented gain (generated from
+def add_controller_options(p: argparse.ArgumentParser, default: str = "tecs+lqr",
+                           extra: tuple[str, ...] = ()) -> None:
+    """The controller group: ``--controller`` (the registry's controllers and the command's
+    ``extra`` ones), one flag per documented gain (generated from
     :data:`~furuta.control.registry.GAINS`), and the options that are not single gains."""
     g = p.add_argument_group("controller")
     g.add_argument("--controller", default=default,
-                   help=f"{', '.join(CONTROLLERS)} (default %(default)s)")
+                   help=f"{', '.join((*CONTROLLERS, *extra))} (default %(default)s)")
     for key, (owner, info) in GAINS.items():
         if info.cli:
             g.add_argument(info.flag, dest=key, type=_number,

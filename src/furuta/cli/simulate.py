@@ -4,6 +4,7 @@ and animation."""
 from __future__ import annotations
 
 import json
+import sys
 from types import SimpleNamespace
 
 from furuta.cli.checks import (
@@ -18,6 +19,7 @@ from furuta.cli.checks import (
     fmt_count,
     given,
     initial_state,
+    no_effect,
 )
 from furuta.cli.common import (
     CLIError,
@@ -29,11 +31,13 @@ from furuta.cli.common import (
     build_from_args,
     check_output_path,
     check_plant_option,
+    controller_nominal,
     effective_rate,
     resolve_params,
     write_files,
 )
-from furuta.constants import DEFAULT_CONTROLLER
+from furuta.constants import DEFAULT_CONTROLLER, TRACKING_MARGIN
+from furuta.control.registry import GAINS
 from furuta.sim.result import SimulationError
 from furuta.sim.single import simulate
 from furuta.viz.animation import AnimationError, animate, check_animation_path
@@ -43,10 +47,20 @@ OUTPUTS = (("output", (".csv", ".npz"), "--output"), ("plot", (".png", ".svg", "
            ("animate", (".gif", ".mp4"), "--animate"))
 
 
+#: the tracking controller (docs/tracking.md): a Python controller of the studies layer, run by
+#: the Python engine; ``--controller traj+lqr`` picks it
+TRAJ_LQR = "traj+lqr"
+#: the controller options that ``traj+lqr`` does not read (its gains are its design's)
+_NOT_TRACKING = (("arm_limit", "--arm-limit"), ("no_arm_limit", "--no-arm-limit"),
+                 ("kick", "--kick"), ("lqr_q", "--lqr-q"), ("fl_dp", "--fl-dp"),
+                 ("compensate_damping", "--compensate-damping"), ("gains", "--gains"),
+                 ("controller_plant", "--controller-plant"))
+
+
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate one closed-loop run")
     add_plant_options(p)
-    add_controller_options(p, default=DEFAULT_CONTROLLER)  # the run's default too
+    add_controller_options(p, default=DEFAULT_CONTROLLER, extra=(TRAJ_LQR,))
     g = p.add_argument_group("run")
     g.add_argument("--x0", nargs=4, type=_number, metavar=("TH", "AL", "THD", "ALD"),
                    help="initial state [rad, rad, rad/s, rad/s]")
@@ -62,7 +76,34 @@ def register(sub) -> None:
     g.add_argument("--animate", help="write an animation to FILE.gif or FILE.mp4")
     g.add_argument("--yes", action="store_true",
                    help=f"run even if the run is longer than {SINGLE_RUN_LIMIT:.0e} RK4 steps")
+    g.add_argument("--margin", type=_number, metavar="F",
+                   help=f"{TRAJ_LQR}: the share of the voltage limit its swing-up is planned at "
+                        f"(default {TRACKING_MARGIN:g}; docs/tracking.md)")
     p.set_defaults(func=cmd_simulate, validate=validate_simulate)
+
+
+def check_tracking_options(args) -> bool:
+    """``--controller traj+lqr``: the Python engine (another ``--engine`` is a conflict), no
+    gain flag, ``--margin`` in (0, 1]; ``--margin`` without it has no effect.  True for it."""
+    if args.controller != TRAJ_LQR:
+        if args.margin is not None:
+            raise CLIError(f"--margin is an option of --controller {TRAJ_LQR}: give that "
+                           "controller, or leave it out")
+        return False
+    if given(args, "engine") and args.engine != "python":
+        raise CLIError(f"--controller {TRAJ_LQR} is a Python controller: it runs with --engine "
+                       f"python only, not --engine {args.engine}")
+    args.engine = "python"
+    for key, (_, info) in GAINS.items():
+        if info.cli and getattr(args, key, None) is not None:
+            raise no_effect(info.flag, TRAJ_LQR)
+    for dest, flag in _NOT_TRACKING:
+        if given(args, dest):
+            raise no_effect(flag, TRAJ_LQR)
+    if args.margin is not None and not 0.0 < args.margin <= 1.0:
+        raise CLIError(f"--margin must be in (0, 1] (a share of the voltage limit), got "
+                       f"{args.margin:g}")
+    return True
 
 
 def validate_simulate(args) -> SimpleNamespace:
@@ -77,9 +118,14 @@ def validate_simulate(args) -> SimpleNamespace:
             check_animation_path(args.animate)
         except AnimationError as exc:
             raise CLIError(f"--animate: {exc}") from None
-    check_controller_options(args)
+    tracking = check_tracking_options(args)
+    if not tracking:
+        check_controller_options(args)
     params, sensors, nominal = resolve_params(args)
-    controller, model_params, compensate = build_from_args(args, nominal)
+    if tracking:  # designed when the run starts (a plan solve, then cached)
+        controller, model_params, compensate = None, controller_nominal(args, nominal)[0], False
+    else:
+        controller, model_params, compensate = build_from_args(args, nominal)
     x0 = initial_state(args)
     rate = effective_rate(args)
     n = check_samples(args.t_final, rate)
@@ -97,7 +143,24 @@ def validate_simulate(args) -> SimpleNamespace:
     check_memory((n + 1) * SAMPLE_BYTES, f"the trajectory of {fmt_count(n + 1)} samples",
                  "lower --rate or --t-final")
     return SimpleNamespace(params=params, sensors=sensors, controller=controller,
-                           model_params=model_params, compensate=compensate, x0=x0, rate=rate)
+                           model_params=model_params, compensate=compensate, x0=x0, rate=rate,
+                           tracking=tracking)
+
+
+def tracking_controller(args, plan):
+    """The ``traj+lqr`` controller of the run, designed on the controller's parameters at the
+    run's rate for its sensors (docs/tracking.md); a plan that cannot be solved is one line."""
+    from furuta.studies.optimal import OptimalError  # lazy: CasADi only for this controller
+    from furuta.studies.optimal.tracking import traj_lqr  # lazy: as above
+
+    if not args.json:
+        print(f"{TRAJ_LQR}: designing the tracking controller on this model (a plan solve of a "
+              "few seconds the first time, then cached)", file=sys.stderr, flush=True)
+    try:
+        return traj_lqr(plan.model_params, rate=plan.rate, sensors=plan.sensors,
+                        margin=TRACKING_MARGIN if args.margin is None else args.margin)
+    except (OptimalError, ValueError) as exc:
+        raise CLIError(f"{TRAJ_LQR}: {exc}") from None
 
 
 def _num(v, spec: str, unit: str) -> str:
@@ -107,8 +170,9 @@ def _num(v, spec: str, unit: str) -> str:
 
 
 def cmd_simulate(args, plan: SimpleNamespace) -> int:
+    ctrl = tracking_controller(args, plan) if plan.tracking else plan.controller
     try:
-        res = simulate(params=plan.params, plant=args.plant, controller=plan.controller,
+        res = simulate(params=plan.params, plant=args.plant, controller=ctrl,
                        controller_params=plan.model_params,
                        controller_plant=args.controller_plant, compensate_damping=plan.compensate,
                        x0=plan.x0, t_final=args.t_final, rate=plan.rate, substeps=args.substeps,

@@ -1,0 +1,56 @@
+"""``furuta simulate --controller traj+lqr``: the tracking controller of docs/tracking.md from
+the command line, run by the Python engine, with its one-line refusals."""
+
+import json
+
+import pytest
+
+from furuta import simulate
+from furuta.cli import check, main
+from furuta.plant.params import get_preset
+from furuta.sim.fidelity import apply_fidelity
+from furuta.studies.optimal.tracking import traj_lqr
+
+
+def _run(capsys, *argv):
+    rc = main(["simulate", "--controller", "traj+lqr", *argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_the_command_is_the_library_run_and_swings_up_near_the_bound(capsys):
+    rc, out, err = _run(capsys, "--fidelity", "realistic", "--t-final", "3", "--json")
+    assert rc == 0 and err == ""
+    m = json.loads(out)
+    # the same run from the library: the controller designed on the preset for the same
+    # sensors and rate, the plant with the fidelity's hardware effects
+    p = get_preset("qube-servo-2")
+    plant, sensors = apply_fidelity(p, "realistic")
+    ref = simulate(params=plant, controller=traj_lqr(p, rate=1000.0, sensors=sensors),
+                   x0=(0.0, 0.1, 0.0, 0.0), t_final=3.0, sensors=sensors, engine="python")
+    assert {k: m[k] for k in ref.metrics} == dict(ref.metrics)
+    assert m["controller"] == "traj+lqr" and m["status"] == "ok" and m["balanced"]
+    # caught within 1.2x the time-optimal bound from this start (0.2463 s, docs/optimal.md)
+    assert m["caught_at"] < 1.2 * 0.2463
+    # planned at 85 % of the limit: the feedback uses the rest, the amplifier's limit holds
+    assert m["peak_abs_voltage"] <= 10.0
+
+
+def test_a_lower_margin_plans_a_slower_swing_up(capsys):
+    slow = json.loads(_run(capsys, "--margin", "0.6", "--t-final", "2", "--json")[1])
+    fast = json.loads(_run(capsys, "--t-final", "2", "--json")[1])
+    assert slow["caught_at"] > fast["caught_at"] and slow["balanced"] and fast["balanced"]
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--controller", "traj+lqr", "--kappa", "-2"], ("--kappa", "traj+lqr")),
+    (["--controller", "traj+lqr", "--engine", "compiled"], ("--engine python only",)),
+    (["--controller", "traj+lqr", "--kick", "1", "0.05"], ("--kick", "traj+lqr")),
+    (["--controller", "traj+lqr", "--margin", "0"], ("--margin", "(0, 1]")),
+    (["--controller", "traj+lqr", "--margin", "1.01"], ("--margin", "(0, 1]")),
+    (["--margin", "0.8"], ("--margin is an option of --controller traj+lqr",)),
+])
+def test_bad_options_are_one_line(argv, words, capsys):
+    assert check(["simulate", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and all(w in err[0] for w in words), err
