@@ -20,8 +20,9 @@ from furuta.constants import ARM_LIMIT
 from furuta.envs import BalanceEnv, EnvOptionError, SwingUpEnv
 from furuta.envs.config import INITS, REWARDS
 from furuta.plant.dynamics import plant_array
-from furuta.plant.params import PRESET_FILE_FORMAT, get_preset
+from furuta.plant.params import FIELDS, PRESET_FILE_FORMAT, get_preset
 from furuta.sim.loop import integrate
+from furuta.studies.robustness.measured import measured_bounds, sample_measured
 from furuta.studies.robustness.uncertainty import LOG_UNIFORM, REL_SPREAD, SCALED
 
 #: a sensor chain with everything the simulator has: noise, encoders, filter, delay, jitter
@@ -191,6 +192,30 @@ def test_the_randomized_plants_are_the_robustness_studys_uncertainty_set():
     assert fixed.params == fixed.config.params
 
 
+def test_randomize_names_the_uncertainty_set():
+    """``randomize=True`` is the study's default set ``"v1"``; ``"measured"`` draws the
+    data-grounded set around the preset: each reset's plant is the set's sample drawn from the
+    generator ``reset(seed=...)`` seeds, inside the set's bounds."""
+    qs2 = get_preset("qube-servo-2")
+    v1, true, measured = make(randomize="v1"), make(randomize=True), make(randomize="measured")
+    assert true.config.randomize == "v1" and measured.config.randomize == "measured"
+    bounds = measured_bounds(qs2)
+    for seed in (0, 7):
+        want = sample_measured(1, seed=seeding.np_random(seed)[0], nominal=qs2).params[0]
+        measured.reset(seed=seed)
+        assert measured.params == want
+        for name in set(bounds) & set(FIELDS):
+            lo, hi = bounds[name]
+            assert lo <= getattr(measured.params, name) <= hi, name
+        v1.reset(seed=seed)
+        true.reset(seed=seed)
+        assert true.params == v1.params != measured.params
+    # unlike v1's, the measured set's cable spring is never 0
+    assert measured.params.k_cable >= bounds["k_cable"][0] > 0.0
+    with pytest.raises(EnvOptionError, match="randomize.*'v1', 'measured'"):
+        make(randomize="v2")
+
+
 def test_initial_states_follow_the_named_distributions():
     for name, env_id in (("hanging", "furuta/SwingUp-v0"), ("upright", "furuta/Balance-v0")):
         env = make(env_id)
@@ -323,6 +348,7 @@ def test_rgb_frames_show_the_pendulum_up_or_down():
     ({"reward": "sparse"}, "reward"), ({"init": "sideways"}, "init"),
     ({"init": ([0, 0, 0], [1, 1, 1])}, "init"), ({"preset": "qube-servo-9"}, "preset"),
     ({"preset": {"Mq": 1.0}}, "preset"), ({"randomize": "yes"}, "randomize"),
+    ({"randomize": 1}, "randomize"),
     ({"sensors": "QUBE"}, "sensors"), ({"render_mode": "ascii"}, "render_mode"),
     ({"ratee": 50.0}, "ratee"),
 ])

@@ -67,7 +67,8 @@ def test_make_vec_uses_the_compiled_lanes():
     assert set(info) >= {"t", "_t", "energy", "voltage"}
 
 
-@pytest.mark.parametrize("kw", [{}, {"fidelity": "realistic", "randomize": True}])
+@pytest.mark.parametrize("kw", [{}, {"fidelity": "realistic", "randomize": True},
+                                {"randomize": "measured"}])
 def test_each_lane_is_the_single_environment_bit_for_bit(kw):
     """Short episodes and pushy actions: lanes end (arm limit, time limit) and are reset at
     different steps, each from its own generator, with its own randomized plant."""

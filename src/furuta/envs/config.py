@@ -6,9 +6,9 @@ RK4 substeps, the episode's end, the reward and the initial-state distribution, 
 compiled kernel (:data:`furuta.envs.kernel.CFG`).  A bad option is a :class:`EnvOptionError`
 (a ``ValueError``) that names the option.
 
-:func:`draw_lane` is everything a reset draws from the environment's generator, in a fixed
-order (the plant if randomized, the initial state, the seed of the sensor noise), so that a lane
-of a vector environment and the single environment given the same seed draw the same numbers.
+:func:`draw_lanes` is everything a reset draws from a lane's generator, in a fixed order (the
+plant if randomized, the initial state, the seed of the sensor noise), so that a lane of a vector
+environment and the single environment given the same seed draw the same numbers.
 """
 
 from __future__ import annotations
@@ -23,11 +23,12 @@ import numpy as np
 from furuta.constants import ARM_LIMIT, CATCH
 from furuta.envs.kernel import CFG, R_EXP_QUADRATIC, R_GYM_BRT, R_HEIGHT
 from furuta.hardware.loop import OVERSPEED
-from furuta.plant.dynamics import PLANTS, plant_array
+from furuta.plant.dynamics import N_PLANT, PLANTS, plant_array
 from furuta.plant.params import FIELDS, FILE_PREFIX, ParameterError, Params, get_preset
 from furuta.sim.fidelity import FIDELITY, apply_fidelity
 from furuta.sim.sensors import Sensors
-from furuta.studies.robustness.uncertainty import NOMINAL_PRESET, RK4_STEP, sample_uncertainty
+from furuta.studies.robustness.study import UNCERTAINTY_SETS
+from furuta.studies.robustness.uncertainty import NOMINAL_PRESET, RK4_STEP
 
 #: the rewards (docs/envs.md#reward) and their weights, in the order the kernel reads them
 REWARDS = {
@@ -54,6 +55,10 @@ V_MAX_LIMIT = 24.0
 #: the largest control rate [Hz]
 RATE_LIMIT = 10_000.0
 DEFAULT_RATE = 100.0
+#: the uncertainty set ``randomize=True`` draws from: the robustness study's default
+#: (``run_study(uncertainty="v1")``); ``randomize`` also takes any name of
+#: :data:`furuta.studies.robustness.study.UNCERTAINTY_SETS`
+RANDOMIZE_DEFAULT = "v1"
 
 
 class EnvOptionError(ValueError):
@@ -133,7 +138,7 @@ class EnvConfig:
     arm_limit: float
     fall_limit: float
     reward: str
-    randomize: bool
+    randomize: str | None    # the uncertainty set the resets draw plants from, or None
     init_low: np.ndarray
     init_high: np.ndarray
     cfg: np.ndarray          # the kernel's configuration (layout CFG)
@@ -153,7 +158,7 @@ def make_config(*, plant: str = "paper", preset=NOMINAL_PRESET, fidelity: str = 
                 sensors: Sensors | None = None, rate: float = DEFAULT_RATE,
                 v_max: float | None = None, t_final: float = 10.0,
                 arm_limit: float = ARM_LIMIT, fall_limit: float = 0.0, reward: str = "height",
-                randomize: bool = False, init="hanging") -> EnvConfig:
+                randomize: bool | str = False, init="hanging") -> EnvConfig:
     """Check the options of an environment and pack them (module docstring)."""
     if plant not in PLANTS:
         raise EnvOptionError(f"option plant: unknown plant {plant!r}; choose from "
@@ -166,8 +171,7 @@ def make_config(*, plant: str = "paper", preset=NOMINAL_PRESET, fidelity: str = 
     if reward not in REWARDS:
         raise EnvOptionError(f"option reward: unknown reward {reward!r}; choose from "
                              f"{', '.join(REWARDS)}")
-    if not isinstance(randomize, bool | np.bool_):
-        raise EnvOptionError(f"option randomize must be True or False, got {randomize!r}")
+    randomize = _uncertainty_set(randomize)
     rate = _number("rate", rate, lo=0.0, hi=RATE_LIMIT, lo_open=True)
     t_final = _number("t_final", t_final, lo=0.0, lo_open=True)
     arm_limit = _number("arm_limit", arm_limit, lo=0.0, hi=math.pi)
@@ -201,28 +205,64 @@ def make_config(*, plant: str = "paper", preset=NOMINAL_PRESET, fidelity: str = 
     return EnvConfig(params=params, preset_params=preset_params, plant=plant, sensors=chain,
                      fidelity=fidelity, rate=rate, substeps=substeps, n_steps=n_steps,
                      t_final=t_final, v_max=v_max, arm_limit=arm_limit, fall_limit=fall_limit,
-                     reward=reward, randomize=bool(randomize), init_low=low, init_high=high,
+                     reward=reward, randomize=randomize, init_low=low, init_high=high,
                      cfg=cfg, plant_array=plant_array(params, plant))
 
 
-def draw_lane(config: EnvConfig, g: np.random.Generator, state=None
-              ) -> tuple[np.ndarray, np.ndarray, np.uint64, Params]:
-    """What one reset draws from ``g``, in order: the plant (from the robustness study's
-    uncertainty set if ``randomize``), the initial state (replaced by ``state`` if given, after
-    the draw) and the seed of the sensor noise and jitter (64 bits, as ``furuta.simulate``'s
-    ``seed``).  Returns ``(plant array, x0, seed, params)``."""
-    if config.randomize:
-        params = sample_uncertainty(1, seed=g, nominal=config.preset_params).params[0]
-        if params.v_max != config.v_max:
-            params = params.with_(v_max=config.v_max)
-        plant = plant_array(params, config.plant)
-    else:
-        params, plant = config.params, config.plant_array
-    x0 = config.init_low + (config.init_high - config.init_low) * g.random(4)
-    noise = np.uint64(g.bit_generator.random_raw())  # the kernel seeds the generator with it
-    if state is not None:
-        x0 = np.asarray(state, dtype=float).reshape(-1)
-        if x0.shape != (4,) or not np.all(np.isfinite(x0)):
-            raise EnvOptionError("reset option state must be 4 finite numbers: theta, alpha, "
-                                 "theta', alpha'")
-    return plant, x0, noise, params
+def _uncertainty_set(randomize) -> str | None:
+    """The name of the set that ``randomize`` asks for (None: no randomization)."""
+    if isinstance(randomize, bool | np.bool_):
+        return RANDOMIZE_DEFAULT if randomize else None
+    if isinstance(randomize, str) and randomize in UNCERTAINTY_SETS:
+        return randomize
+    raise EnvOptionError(f"option randomize must be True, False or the name of an uncertainty "
+                         f"set ({', '.join(map(repr, UNCERTAINTY_SETS))}; True is "
+                         f"{RANDOMIZE_DEFAULT!r}), got {randomize!r}")
+
+
+def check_states(state, n: int | None = None) -> np.ndarray:
+    """A given start, checked: 4 finite numbers (theta, alpha, theta', alpha'); with ``n``, the
+    starts of ``n`` lanes, ``(n, 4)``, from one start or one per lane."""
+    try:
+        x = np.asarray(state, dtype=float)
+        x = x.reshape(4) if n is None else np.broadcast_to(x, (n, 4))
+    except (TypeError, ValueError):
+        x = None
+    if x is None or not np.all(np.isfinite(x)):
+        each = "" if n is None else f" (or {n} rows of them, one per lane)"
+        raise EnvOptionError("reset option state must be 4 finite numbers: theta, alpha, "
+                             f"theta', alpha'{each}")
+    return x
+
+
+def random_params(config: EnvConfig, g: np.random.Generator) -> Params:
+    """One plant of the configuration's uncertainty set around its preset, drawn from ``g``,
+    with the environment's ``v_max``."""
+    sampler = UNCERTAINTY_SETS[config.randomize][0]
+    params = sampler(1, seed=g, nominal=config.preset_params).params[0]
+    return params if params.v_max == config.v_max else params.with_(v_max=config.v_max)
+
+
+def draw_lanes(config: EnvConfig, generators, states=None
+               ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, list | None]:
+    """What the resets of ``len(generators)`` lanes draw, lane ``k`` from ``generators[k]``
+    and in this order: the plant (from the uncertainty set if ``randomize``,
+    :func:`random_params`), the initial state (replaced by ``states[k]`` if given, after the
+    draw: :func:`check_states`'s array) and the seed of the sensor noise and jitter (64 bits, as
+    ``furuta.simulate``'s ``seed``).  The same numbers for a lane whatever the other lanes.
+    Returns ``(plant arrays (m, N_PLANT) or None, x0 (m, 4), seeds (m,) uint64, params or
+    None)``, None when the plant is not randomized."""
+    m = len(generators)
+    u = np.empty((m, 4))
+    seeds = np.empty(m, dtype=np.uint64)
+    plants, params = (np.empty((m, N_PLANT)), []) if config.randomize else (None, None)
+    for k, g in enumerate(generators):
+        if plants is not None:
+            params.append(random_params(config, g))
+            plants[k] = plant_array(params[-1], config.plant)
+        g.random(out=u[k])
+        seeds[k] = g.bit_generator.random_raw()  # the kernel seeds the lane's generator with it
+    x0 = config.init_low + (config.init_high - config.init_low) * u
+    if states is not None:
+        x0[:] = states
+    return plants, x0, seeds, params

@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from furuta.envs.config import EnvConfig, EnvOptionError, make_config
+from furuta.envs.config import EnvConfig, EnvOptionError, check_states, make_config
 from furuta.envs.kernel import IO_ACT, IO_MODE, IO_OBS, IO_REW, IO_TERM, IO_TRUNC, STEP, env_lanes
 from furuta.envs.lanes import Lanes
 from furuta.envs.render import Window, frame
@@ -87,9 +87,11 @@ class FurutaEnv(gym.Env):
     Uniform in a box: ``init="hanging"`` (SwingUp) θ, α, θ̇, α̇ each in ±0.05; ``"upright"``
     (Balance) α in π ± 0.1, the others ±0.05; ``"uniform"`` α anywhere; or ``(low, high)``.
     ``reset(options={"state": [θ, α, θ̇, α̇]})`` starts from that exact state.  With
-    ``randomize=True`` each reset also draws the plant from the robustness study's uncertainty
-    set (±10 % masses, lengths and motor constants, log-uniform friction and damping, a cable
-    spring; docs/robustness.md), from the generator that ``reset(seed=...)`` seeds.
+    ``randomize=True`` (or ``"v1"``) each reset also draws the plant from the robustness study's
+    uncertainty set (±10 % masses, lengths and motor constants, log-uniform friction and
+    damping, a cable spring; docs/robustness.md), with ``randomize="measured"`` from the set
+    grounded in a QUBE-Servo 3's records (docs/uncertainty.md), both around ``preset``, from
+    the generator that ``reset(seed=...)`` seeds.
 
     ## Episode End
 
@@ -113,7 +115,8 @@ class FurutaEnv(gym.Env):
     (``"ideal"``, ``"realistic"``, ``"qube-python"``), ``sensors`` (a :class:`furuta.Sensors`
     replacing the fidelity's chain), ``rate`` [Hz] (control rate, default 100), ``v_max`` [V],
     ``t_final`` [s], ``arm_limit`` [rad] (0: off), ``fall_limit`` [rad] (0: off), ``reward``,
-    ``randomize``, ``init``, ``render_mode`` (``"rgb_array"``, ``"human"``)::
+    ``randomize`` (False, True, ``"v1"``, ``"measured"``), ``init``, ``render_mode``
+    (``"rgb_array"``, ``"human"``)::
 
         import gymnasium as gym
         import furuta.envs  # registers the environments
@@ -133,7 +136,8 @@ class FurutaEnv(gym.Env):
                  sensors=None, rate: float | None = None, v_max: float | None = None,
                  t_final: float | None = None, arm_limit: float | None = None,
                  fall_limit: float | None = None, reward: str | None = None,
-                 randomize: bool | None = None, init=None, render_mode: str | None = None,
+                 randomize: bool | str | None = None, init=None,
+                 render_mode: str | None = None,
                  **unknown):
         given = dict(plant=plant, preset=preset, fidelity=fidelity, sensors=sensors, rate=rate,
                      v_max=v_max, t_final=t_final, arm_limit=arm_limit, fall_limit=fall_limit,
@@ -145,8 +149,13 @@ class FurutaEnv(gym.Env):
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self._lanes = Lanes(self.config, 1)
-        self._cfg = self.config.cfg
-        self._obs = self._lanes.io[IO_OBS:IO_OBS + 6, 0]
+        lanes = self._lanes
+        # what a step reads and passes, once: the kernel's arrays, the lane's column of the
+        # exchange (contiguous for one lane) and its observation slots
+        self._args = (0, 1, lanes.P, lanes.L, lanes.cfg, lanes.io)
+        self._col = lanes.io[:, 0]
+        self._obs = lanes.io[IO_OBS:IO_OBS + 6, 0]
+        self._generators = [None]
         self._window: Window | None = None
         self._render_every = max(1, round(self.config.rate / self.metadata["render_fps"]))
         self._ready = False
@@ -160,7 +169,9 @@ class FurutaEnv(gym.Env):
             raise EnvOptionError(f"unknown reset option {sorted(options)[0]!r}; the reset "
                                  "options are: state")
         lanes = self._lanes
-        lanes.prepare_reset(0, self.np_random, state)
+        self._generators[0] = self.np_random
+        lanes.prepare_resets([0], self._generators, None if state is None else
+                             check_states(state))
         lanes.run()
         lanes.io[IO_MODE, 0] = STEP
         self._ready = True
@@ -169,8 +180,6 @@ class FurutaEnv(gym.Env):
         return lanes.observation(0), lanes.info(0, False)
 
     def step(self, action):
-        lanes = self._lanes
-        io = lanes.io
         if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
         if type(action) is np.ndarray and action.shape == (1,):
@@ -183,14 +192,16 @@ class FurutaEnv(gym.Env):
             a = a.item()
         if not math.isfinite(a):
             raise ValueError(f"action must be finite, got {action!r}")
-        io[IO_ACT, 0] = a
-        env_lanes(0, 1, lanes.L, self._cfg, io)
-        terminated = io.item(IO_TERM, 0) != 0.0
-        truncated = io.item(IO_TRUNC, 0) != 0.0
+        col = self._col
+        col[IO_ACT] = a
+        env_lanes(*self._args)
+        out = col.tolist()
+        terminated = out[IO_TERM] != 0.0
+        truncated = out[IO_TRUNC] != 0.0
         if self.render_mode == "human":
             self._show(force=terminated or truncated)
-        return (self._obs.astype(np.float32), io.item(IO_REW, 0), terminated, truncated,
-                lanes.info(0, terminated or truncated))
+        return (self._obs.astype(np.float32), out[IO_REW], terminated, truncated,
+                self._lanes.info(0, terminated or truncated, out))
 
     def render(self):
         if self.render_mode is None:

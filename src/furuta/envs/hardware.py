@@ -36,7 +36,7 @@ from furuta.constants import ARM_LIMIT
 from furuta.control.supervisor import MODE_BALANCE, MODE_SWING
 from furuta.envs.config import EnvOptionError, make_config
 from furuta.envs.core import RENDER_MODES
-from furuta.envs.kernel import IO_ACT, IO_MODE, L_AD, L_AL, L_TD, L_TH, MEASURE, RESET
+from furuta.envs.kernel import IO_ACT, IO_AD, IO_AL, IO_MODE, IO_TD, IO_TH, MEASURE, RESET
 from furuta.envs.lanes import Lanes
 from furuta.envs.render import Window, frame
 from furuta.hardware import HARDWARE, HardwareError, Limits, QubeHIL, Session, VirtualQube
@@ -222,9 +222,9 @@ class SwingUpHardwareEnv(gym.Env):
 
     def _observe(self, theta: float, alpha: float, mode: int, action: float = 0.0):
         lanes = self._lanes
-        L = lanes.L
-        L[0, L_TH], L[0, L_AL], L[0, L_TD], L[0, L_AD] = theta, alpha, np.nan, np.nan
-        lanes.io[IO_MODE, 0], lanes.io[IO_ACT, 0] = mode, action
+        io = lanes.io
+        io[IO_TH, 0], io[IO_AL, 0], io[IO_TD, 0], io[IO_AD, 0] = theta, alpha, np.nan, np.nan
+        io[IO_MODE, 0], io[IO_ACT, 0] = mode, action
         lanes.run()
 
     # -- the Gymnasium API -----------------------------------------------------------------------

@@ -8,9 +8,9 @@ and :func:`furuta.sim.loop.closed_loop_sample`:
    delay line and the amplifier (:func:`~furuta.sim.loop.actuate`) on the action scaled to volts,
    and the run's metrics (:func:`~furuta.sim.metrics.metrics_update`);
 2. the hold interval, ``substeps`` steps of :func:`~furuta.plant.dynamics.rk4_step`: lanes
-   without Coulomb friction all in one loop without branches, which the compiler turns into
-   SIMD instructions (as :func:`furuta.sim.batch.run_lanes` does), a single lane or lanes with
-   Coulomb friction (whose ``tanh`` does not vectorize) one after the other;
+   without Coulomb friction :data:`CHUNK` at a time in one loop without branches, which the
+   compiler turns into SIMD instructions (as :func:`furuta.sim.batch.run_lanes` does), a single
+   lane or lanes with Coulomb friction (whose ``tanh`` does not vectorize) one after the other;
 3. the divergence check (:func:`~furuta.sim.metrics.check_divergence`), the sensors
    (:func:`~furuta.sim.sensors.sense`) and from the measurement the observation, the reward and
    the episode's end.
@@ -20,6 +20,12 @@ bit-for-bit the single environment with the same seed, whatever the number of la
 (``tests/test_envs_vector.py``).  The kernel releases the interpreter lock, so a vector
 environment runs its groups of lanes in parallel Python threads (:mod:`furuta.envs.lanes`)
 without a second, parallel compiled function.
+
+The lanes' values live in three blocks, each value in one of them: the plants, one column per
+lane (``(N_PLANT, n)``, read in place by the SIMD loop); what a lane keeps for its sensors, noise,
+delay line and metrics, one row per lane (:data:`LANE`, read by the per-lane code in memory
+order); and what the caller and the kernel exchange, one row per slot and one column per lane
+(:data:`IO`), the true state included.
 
 Each lane has a mode: ``SKIP`` (untouched), ``STEP`` (the above), ``RESET`` (the state was
 written by the caller: start the filters, the delay line and the metrics, then observe) and
@@ -37,34 +43,37 @@ from furuta.control.supervisor import MODE_BALANCE, MODE_STOPPED, MODE_SWING
 from furuta.layout import Layout
 from furuta.plant.dynamics import N_PLANT, TAU_CP, TAU_CR, rk4_step, sincos, wrap
 from furuta.plant.energy import pendulum_energy
-from furuta.sim._tuples import column_tuple_with, row_tuple
+from furuta.sim._tuples import column_tuple_with
 from furuta.sim.loop import actuate
-from furuta.sim.metrics import N_MET, check_divergence, metrics_init, metrics_update
+from furuta.sim.metrics import M_CAUGHT, N_MET, check_divergence, metrics_init, metrics_update
 from furuta.sim.sensors import N_SENS, N_SSTATE, period_next, seed_rng, sense
 
 #: what a lane keeps for itself, one row of the lanes' array per lane (a lane's slots are
-#: contiguous, so the per-lane parts of a step read memory in order): its plant array, its
-#: state, sensor filter and last measurement, its noise generator (uint64 bits), its delay line
-#: and its metrics
-LANE = Layout("env-lane", [("plant", N_PLANT), "theta", "alpha", "theta_dot", "alpha_dot",
-                           ("filter", 5), ("y", 4), "rng", ("ring", N_SSTATE), ("metrics", N_MET)])
+#: contiguous, so the per-lane parts of a step read memory in order): its sensor filter and
+#: last measurement, its noise generator (uint64 bits), its delay line and its metrics
+LANE = Layout("env-lane", [("filter", 5), ("y", 4), "rng", ("ring", N_SSTATE),
+                           ("metrics", N_MET)])
 N_LANE = LANE.size
 _L = LANE.at
-L_TH, L_AL, L_TD, L_AD, L_F, L_Y, L_RNG, L_RING, L_MET = (
-    _L.theta, _L.alpha, _L.theta_dot, _L.alpha_dot, _L.filter, _L.y, _L.rng, _L.ring,
-    _L.metrics)
+L_F, L_Y, L_RNG, L_RING, L_MET = _L.filter, _L.y, _L.rng, _L.ring, _L.metrics
 
-#: what the caller exchanges with the kernel at each step, one row per slot and one column per
-#: lane (each row is one contiguous array for the caller): the mode and the action it asks for,
-#: the reward, the ends, the lane's time, sample count, applied voltage and hold length,
-#: pendulum energy and the observation it gets back
+#: what the caller exchanges with the kernel, one row per slot and one column per lane (each row
+#: is one contiguous array for the caller): the mode and the action it asks for; the reward, the
+#: ends, the lane's time, sample count, applied voltage and hold length, pendulum energy, whether
+#: the pendulum is within the catch angle of upright (1.0) and the first time it was (NaN if not
+#: yet), and the observation it gets back; and the true state (theta, alpha, theta', alpha'),
+#: written by the caller at a reset (the start) and in MEASURE mode (the angles), advanced by
+#: the kernel
 IO = Layout("env-io", ["mode", "action", "reward", "terminated", "truncated", "t", "k", "v",
-                       "h", "energy", ("obs", 6)])
+                       "h", "energy", "upright", "caught_at", ("obs", 6), "theta", "alpha",
+                       "theta_dot", "alpha_dot"])
 N_IO = IO.size
 _IO = IO.at
 IO_MODE, IO_ACT, IO_REW, IO_TERM, IO_TRUNC, IO_T, IO_K, IO_V, IO_H, IO_E, IO_OBS = (
     _IO.mode, _IO.action, _IO.reward, _IO.terminated, _IO.truncated, _IO.t, _IO.k, _IO.v,
     _IO.h, _IO.energy, _IO.obs)
+IO_UP, IO_CAUGHT = _IO.upright, _IO.caught_at
+IO_TH, IO_AL, IO_TD, IO_AD = _IO.theta, _IO.alpha, _IO.theta_dot, _IO.alpha_dot
 
 #: the environment's configuration, shared by its lanes
 CFG = Layout("env-config", [("sensors", N_SENS), "period", "substeps", "n_steps", "v_max",
@@ -77,14 +86,28 @@ _C = CFG.at
 SKIP, STEP, RESET, MEASURE = 0, 1, 2, 3
 #: reward codes (:data:`furuta.envs.config.REWARDS` names them)
 R_HEIGHT, R_EXP_QUADRATIC, R_GYM_BRT = 0, 1, 2
+#: lanes integrated together by the SIMD loop: their states fit in the first-level cache for
+#: all the substeps of a hold
+CHUNK = 64
 
 
 @njit(**JIT_INLINE)
-def lane_plant(P, i):
-    """Plant of lane ``i`` as a tuple from the block ``P`` (one column per lane), its Coulomb
+def simd_plant(P, j):
+    """Plant of lane ``j`` as a tuple from the block ``P`` (one column per lane), its Coulomb
     levels the constant 0.0: the model's friction branch is removed at compile time and the lane
     loop vectorizes (the values are those of the plant, which has no Coulomb friction)."""
-    return column_tuple_with(P, i, N_PLANT, TAU_CR, 0.0, TAU_CP, 0.0)
+    return column_tuple_with(P, j, N_PLANT, TAU_CR, 0.0, TAU_CP, 0.0)
+
+
+@njit(**JIT_INLINE)
+def lane_plant(P, j):
+    """Plant of lane ``j`` as a tuple from the block ``P``, every entry as stored."""
+    return column_tuple_with(P, j, N_PLANT, TAU_CR, P[TAU_CR, j], TAU_CP, P[TAU_CP, j])
+
+
+@njit(**JIT_INLINE)
+def lane_state(io, j):
+    return io[IO_TH, j], io[IO_AL, j], io[IO_TD, j], io[IO_AD, j]
 
 
 @njit(**JIT_INLINE)
@@ -112,58 +135,56 @@ def reward_of(y, cos_alpha, v, cfg):
     return max(0.0, 1.0 - (cfg[w] * abs(err) + cfg[w + 1] * abs(y[0])) / np.pi)
 
 
-
 @njit(**JIT_INLINE)
-def integrate_lanes(lo, w, L, io, sub):
-    """The hold interval of lanes ``lo .. lo + w - 1`` (none with Coulomb friction) together, on
-    copies of their states and plants: separate arrays indexed from 0, so that the loop over the
-    lanes has no branches and no calls and compiles to SIMD instructions.  The lanes that do not
-    step integrate a zero-length interval and keep their state."""
-    TH = np.empty(w)
-    AL = np.empty(w)
-    TD = np.empty(w)
-    AD = np.empty(w)
-    V = np.zeros(w)
-    HS = np.zeros(w)
-    PL = np.empty((N_PLANT, w))
-    for i in range(w):
-        j = lo + i
-        TH[i], AL[i], TD[i], AD[i] = L[j, L_TH], L[j, L_AL], L[j, L_TD], L[j, L_AD]
-        if io[IO_MODE, j] == STEP:
+def integrate_lanes(lo, hi, P, io, sub):
+    """The hold interval of the stepping lanes among ``lo .. hi - 1`` (none with Coulomb
+    friction), :data:`CHUNK` lanes at a time.  A chunk's states are copied to a scratch block
+    allocated here, which the compiler knows no other array overlaps, so the loop over its lanes
+    has no branches, no calls and no overlap checks and compiles to SIMD instructions; the
+    plants are read in place.  A lane that does not step integrates in the scratch block too,
+    but its state is not written back."""
+    S = np.empty((6, CHUNK))
+    TH, AL, TD, AD, V, HS = S[0], S[1], S[2], S[3], S[4], S[5]
+    for c0 in range(lo, hi, CHUNK):
+        c = min(CHUNK, hi - c0)
+        stepping = False
+        for i in range(c):
+            j = c0 + i
+            TH[i], AL[i], TD[i], AD[i] = lane_state(io, j)
             V[i], HS[i] = io[IO_V, j], io[IO_H, j] / sub
-        for q in range(N_PLANT):
-            PL[q, i] = L[j, q]
-    for _ in range(sub):
-        for i in range(w):
-            TH[i], AL[i], TD[i], AD[i] = rk4_step(TH[i], AL[i], TD[i], AD[i], V[i], HS[i],
-                                                  lane_plant(PL, i))
-    for i in range(w):
-        if io[IO_MODE, lo + i] == STEP:
-            L[lo + i, L_TH], L[lo + i, L_AL] = TH[i], AL[i]
-            L[lo + i, L_TD], L[lo + i, L_AD] = TD[i], AD[i]
+            stepping = stepping or io[IO_MODE, j] == STEP
+        if not stepping:
+            continue
+        for _ in range(sub):
+            for i in range(c):
+                TH[i], AL[i], TD[i], AD[i] = rk4_step(TH[i], AL[i], TD[i], AD[i], V[i], HS[i],
+                                                      simd_plant(P, c0 + i))
+        for i in range(c):
+            j = c0 + i
+            if io[IO_MODE, j] == STEP:
+                io[IO_TH, j], io[IO_AL, j], io[IO_TD, j], io[IO_AD, j] = TH[i], AL[i], TD[i], AD[i]
 
 
 @njit(**JIT, nogil=True)
-def env_lanes(lo, hi, L, cfg, io):
-    """One environment step of lanes ``lo .. hi - 1``: ``L`` holds what they keep (row ``j`` is
-    lane ``j``, :data:`LANE`), ``cfg`` the configuration (:data:`CFG`), ``io`` what the caller
-    exchanges (column ``j`` is lane ``j``, :data:`IO`): row ``mode`` says what a lane does, row
-    ``action`` holds its action in ``[-1, 1]`` (scaled to ``+-v_max``), rows ``obs``,
-    ``reward``, ``terminated``, ``truncated`` and the others receive the results (module
-    docstring).  Returns how many stepped lanes had a non-finite action (given 0 V)."""
+def env_lanes(lo, hi, P, L, cfg, io):
+    """One environment step of lanes ``lo .. hi - 1``: ``P`` holds their plants (column ``j``
+    is lane ``j``'s), ``L`` what they keep (row ``j`` is lane ``j``, :data:`LANE`), ``cfg`` the
+    configuration (:data:`CFG`), ``io`` what the caller exchanges (column ``j`` is lane ``j``,
+    :data:`IO`): row ``mode`` says what a lane does, row ``action`` holds its action in
+    ``[-1, 1]`` (scaled to ``+-v_max``), rows ``obs``, ``reward``, ``terminated``, ``truncated``
+    and the others receive the results (module docstring).  Returns how many stepped lanes had a
+    non-finite action (given 0 V)."""
     s = cfg[_C.sensors:_C.sensors + N_SENS]
     T = cfg[_C.period]
     sub = int(cfg[_C.substeps])
     v_max = cfg[_C.v_max]
     catch = cfg[_C.catch]
     U = L.view(np.uint64)  # the generators' states are uint64 bits
-    w = hi - lo
     bad = 0
     coulomb = False
     # 1. the discrete part of the sample: hold length, delay line and amplifier, metrics
-    for i in range(w):
-        j = lo + i
-        coulomb = coulomb or L[j, TAU_CR] != 0.0 or L[j, TAU_CP] != 0.0
+    for j in range(lo, hi):
+        coulomb = coulomb or P[TAU_CR, j] != 0.0 or P[TAU_CP, j] != 0.0
         m = io[IO_MODE, j]
         if m != STEP and m != MEASURE:
             continue
@@ -171,11 +192,11 @@ def env_lanes(lo, hi, L, cfg, io):
         if not np.isfinite(a):
             bad += 1
             a = 0.0
+        x = lane_state(io, j)
         if m == STEP:
             h, U[j, L_RNG] = period_next(T, s, U[j, L_RNG])
             v = actuate(a * v_max, int(io[IO_K, j]), s, L[j, L_RING:L_RING + N_SSTATE],
-                        row_tuple(L, j, N_PLANT))
-            x = (L[j, L_TH], L[j, L_AL], L[j, L_TD], L[j, L_AD])
+                        lane_plant(P, j))
         else:  # a QUBE's sample: the loop clamps, the real amplifier does the rest
             h = T
             v = min(max(a * v_max, -v_max), v_max)
@@ -184,31 +205,29 @@ def env_lanes(lo, hi, L, cfg, io):
                        upright_mode(L[j, L_Y + 1], catch), h)
         io[IO_H, j] = h
         io[IO_V, j] = v
-    # 2. the hold interval: several lanes without Coulomb friction all at once in SIMD code;
-    # one lane, or a group with Coulomb friction (whose tanh calls do not vectorize), lane by
-    # lane.  Both perform exactly each lane's operations (no reordering, no fused steps), so a
-    # lane's result does not depend on the path.
-    if w > 1 and not coulomb:
-        integrate_lanes(lo, w, L, io, sub)
+    # 2. the hold interval: several lanes without Coulomb friction at once in SIMD code; one
+    # lane, or a group with Coulomb friction (whose tanh calls do not vectorize), lane by lane.
+    # Both perform exactly each lane's operations (no reordering, no fused steps), so a lane's
+    # result does not depend on the path.
+    if hi - lo > 1 and not coulomb:
+        integrate_lanes(lo, hi, P, io, sub)
     else:
-        for i in range(w):
-            j = lo + i
+        for j in range(lo, hi):
             if io[IO_MODE, j] != STEP:
                 continue
-            th, al, td, ad = L[j, L_TH], L[j, L_AL], L[j, L_TD], L[j, L_AD]
-            v, hs, plant = io[IO_V, j], io[IO_H, j] / sub, row_tuple(L, j, N_PLANT)
+            th, al, td, ad = lane_state(io, j)
+            v, hs, plant = io[IO_V, j], io[IO_H, j] / sub, lane_plant(P, j)
             for _ in range(sub):
                 th, al, td, ad = rk4_step(th, al, td, ad, v, hs, plant)
-            L[j, L_TH], L[j, L_AL], L[j, L_TD], L[j, L_AD] = th, al, td, ad
+            io[IO_TH, j], io[IO_AL, j], io[IO_TD, j], io[IO_AD, j] = th, al, td, ad
     # 3. divergence, sensors, observation, reward, end of the episode
-    for i in range(w):
-        j = lo + i
+    for j in range(lo, hi):
         m = io[IO_MODE, j]
         if m == SKIP:
             continue
         met = L[j, L_MET:L_MET + N_MET]
-        x = (L[j, L_TH], L[j, L_AL], L[j, L_TD], L[j, L_AD])
-        plant = row_tuple(L, j, N_PLANT)
+        x = lane_state(io, j)
+        plant = lane_plant(P, j)
         ok = True
         t = 0.0
         k = 0.0
@@ -247,8 +266,10 @@ def env_lanes(lo, hi, L, cfg, io):
         else:
             for q in range(6):
                 io[IO_OBS + q, j] = 0.0
+        io[IO_UP, j] = 1.0 if upright_mode(y[1], catch) == MODE_BALANCE else 0.0
         if m == RESET:
             io[IO_REW, j], io[IO_TERM, j], io[IO_TRUNC, j] = 0.0, 0.0, 0.0
+            io[IO_CAUGHT, j] = met[M_CAUGHT]
             continue
         stopped = cfg[_C.arm_limit] > 0.0 and abs(y[0]) > cfg[_C.arm_limit]
         fell = cfg[_C.fall_limit] > 0.0 and abs(wrap(y[1] - np.pi)) > cfg[_C.fall_limit]
@@ -261,5 +282,5 @@ def env_lanes(lo, hi, L, cfg, io):
             final = x if m == STEP else y
             metrics_update(met, t, final, 0.0,
                            MODE_STOPPED if stopped else upright_mode(y[1], catch), 0.0)
+        io[IO_CAUGHT, j] = met[M_CAUGHT]
     return bad
-

@@ -1,27 +1,31 @@
 """A bank of lanes: the arrays the compiled kernel reads and writes, and the calls into it.
 
-:class:`Lanes` holds ``n`` lanes in two ``float64`` arrays: what each lane keeps, one row per
-lane (:data:`furuta.envs.kernel.LANE`), and what the caller exchanges with the kernel, one
-contiguous row per slot (:data:`furuta.envs.kernel.IO`: mode, action, observation, reward,
-...), so a kernel call passes three arrays whatever the number of lanes.  The caller holds one
-numpy generator per lane, seeded by ``reset(seed=...)`` as Gymnasium seeds an environment, from
-which :meth:`Lanes.prepare_reset` draws a lane's start.  The single environment is a bank of
-one lane, the vector environment a bank of ``num_envs``; both go through
-:meth:`Lanes.prepare_reset` and the same kernel, so their lanes compute the same.
+:class:`Lanes` holds ``n`` lanes in three ``float64`` blocks, each value in one of them
+(:mod:`furuta.envs.kernel`): the plants, one column per lane; what each lane keeps for its
+sensors, noise, delay line and metrics, one row per lane (:data:`~furuta.envs.kernel.LANE`);
+and what the caller exchanges with the kernel, the true states included, one contiguous row per
+slot (:data:`~furuta.envs.kernel.IO`: mode, action, observation, reward, ...).  A kernel call
+passes the same arrays at every step whatever the number of lanes: nothing is allocated or
+copied for it.  The caller holds one numpy generator per lane, seeded by ``reset(seed=...)`` as
+Gymnasium seeds an environment, from which :meth:`Lanes.prepare_resets` draws the lanes' starts.
+The single environment is a bank of one lane, the vector environment a bank of ``num_envs``;
+both go through :meth:`Lanes.prepare_resets` and the same kernel, so their lanes compute the
+same.
 """
 
 from __future__ import annotations
 
-import math
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
 
-from furuta.envs.config import EnvConfig, draw_lane
+from furuta.envs.config import EnvConfig, draw_lanes
 from furuta.envs.kernel import (
     CFG,
     IO_ACT,
+    IO_AD,
+    IO_CAUGHT,
     IO_E,
     IO_K,
     IO_MODE,
@@ -29,12 +33,12 @@ from furuta.envs.kernel import (
     IO_REW,
     IO_T,
     IO_TERM,
+    IO_TH,
     IO_TRUNC,
+    IO_UP,
     IO_V,
-    L_AD,
     L_MET,
     L_RNG,
-    L_TH,
     L_Y,
     N_IO,
     N_LANE,
@@ -43,8 +47,7 @@ from furuta.envs.kernel import (
     STEP,
     env_lanes,
 )
-from furuta.plant.dynamics import N_PLANT
-from furuta.sim.metrics import M_CAUGHT, N_MET, metrics_dict
+from furuta.sim.metrics import N_MET, metrics_dict
 
 #: lanes below which a step runs on the calling thread only (handing work to a thread costs
 #: more than it saves)
@@ -67,10 +70,13 @@ class Lanes:
         self.config = config
         self.cfg = config.cfg
         self.n = n
+        self.P = np.empty((config.plant_array.shape[0], n))
+        self.P[:] = config.plant_array[:, None]
         self.L = np.zeros((n, N_LANE))
-        self.L[:, :N_PLANT] = config.plant_array
         self.rng = self.L.view(np.uint64)[:, L_RNG]
         self.io = np.zeros((N_IO, n))
+        #: the true states, ``(4, n)`` (rows theta, alpha, theta', alpha'): a view of ``io``
+        self.x = self.io[IO_TH:IO_AD + 1]
         self.params = [config.params] * n
         self.catch = float(config.cfg[CFG.at.catch])
         groups = min(numba.get_num_threads(), max(1, n // 16)) if n >= PARALLEL_FROM else 1
@@ -81,25 +87,27 @@ class Lanes:
     def run(self) -> int:
         """One step of every lane with the modes and actions set (groups of lanes in parallel
         threads, the first on this one); returns the number of non-finite actions."""
-        L, cfg, io, groups = self.L, self.cfg, self.io, self.groups
+        P, L, cfg, io, groups = self.P, self.L, self.cfg, self.io, self.groups
         if len(groups) == 1:
-            return env_lanes(0, self.n, L, cfg, io)
+            return env_lanes(0, self.n, P, L, cfg, io)
         pool = _pool(len(groups) - 1)
-        others = [pool.submit(env_lanes, lo, hi, L, cfg, io) for lo, hi in groups[1:]]
-        bad = env_lanes(groups[0][0], groups[0][1], L, cfg, io)
+        others = [pool.submit(env_lanes, lo, hi, P, L, cfg, io) for lo, hi in groups[1:]]
+        bad = env_lanes(groups[0][0], groups[0][1], P, L, cfg, io)
         return bad + sum(f.result() for f in others)
 
-    def prepare_reset(self, i: int, g: np.random.Generator, state=None) -> None:
-        """Draw lane ``i``'s start from ``g`` (:func:`~furuta.envs.config.draw_lane`) and mark
-        it for a reset."""
-        plant, x0, noise, params = draw_lane(self.config, g, state)
-        L = self.L
-        if self.config.randomize:
-            L[i, :N_PLANT] = plant
-        self.params[i] = params
-        self.rng[i] = noise
-        L[i, L_TH:L_AD + 1] = x0
-        self.io[IO_MODE, i] = RESET
+    def prepare_resets(self, lanes, generators, states=None) -> None:
+        """Draw the starts of lanes ``lanes`` (indices), lane ``lanes[k]`` from
+        ``generators[k]`` (:func:`~furuta.envs.config.draw_lanes`; ``states``: their given
+        starts, checked), and mark them for a reset."""
+        plants, x0, noise, params = draw_lanes(self.config, generators, states)
+        io = self.io
+        if plants is not None:
+            self.P[:, lanes] = plants.T
+            for i, p in zip(lanes, params, strict=True):
+                self.params[i] = p
+        io[IO_TH:IO_AD + 1, lanes] = x0.T
+        self.rng[lanes] = noise
+        io[IO_MODE, lanes] = RESET
 
     def set_step(self, actions) -> None:
         """Mark every lane for a step with ``actions`` (one per lane)."""
@@ -126,30 +134,31 @@ class Lanes:
     def truncated(self) -> np.ndarray:
         return self.io[IO_TRUNC] != 0.0
 
-    def column(self, slot: int) -> np.ndarray:
-        """Slot ``slot`` of the exchange (:data:`~furuta.envs.kernel.IO`) for every lane."""
-        return self.io[slot].copy()
-
     def state(self, i: int) -> np.ndarray:
         """The true state of lane ``i`` (theta, alpha, theta', alpha')."""
-        return self.L[i, L_TH:L_AD + 1].copy()
+        return self.x[:, i].copy()
 
     def measurement(self, i: int) -> np.ndarray:
         """What the sensors gave at lane ``i``'s last sample."""
         return self.L[i, L_Y:L_Y + 4].copy()
 
     def metrics(self, i: int) -> dict:
-        return metrics_dict(self.L[i, L_MET:L_MET + N_MET])
+        return metrics_dict(self.L[i, L_MET:L_MET + N_MET].tolist())
 
-    def info(self, i: int, done: bool) -> dict:
-        """The info of lane ``i`` after a step or reset (docs/envs.md#info)."""
-        item = self.L.item
-        col = self.io[:, i].tolist()
-        caught = item(i, L_MET + M_CAUGHT)
-        up = abs(math.remainder(item(i, L_Y + 1) - math.pi, 2.0 * math.pi)) < self.catch
+    def metrics_of(self, lanes) -> list[dict]:
+        """The metrics of lanes ``lanes`` (indices): one read of their rows, then plain floats."""
+        return [metrics_dict(row) for row in self.L[lanes, L_MET:L_MET + N_MET].tolist()]
+
+    def info(self, i: int, done: bool, col: list | None = None) -> dict:
+        """The info of lane ``i`` after a step or reset (docs/envs.md#info); ``col`` is its
+        column of the exchange as a list, if the caller has read it."""
+        if col is None:
+            col = self.io[:, i].tolist()
+        caught = col[IO_CAUGHT]
         out = {"t": col[IO_T], "voltage": col[IO_V], "energy": col[IO_E],
-               "mode": "balance" if up else "swing",
+               "mode": "balance" if col[IO_UP] else "swing",
                "caught_at": None if caught != caught else caught, "step": int(col[IO_K])}
         if done:
             out["metrics"] = self.metrics(i)
         return out
+

@@ -22,20 +22,14 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from furuta.envs.config import EnvOptionError, make_config
+from furuta.envs.config import EnvOptionError, check_states, make_config
 from furuta.envs.core import BalanceEnv, SwingUpEnv, task_options
-from furuta.envs.kernel import IO_E, IO_K, IO_T, IO_V, L_AD, L_TH, L_Y
+from furuta.envs.kernel import IO_ACT, IO_E, IO_K, IO_MODE, IO_OBS, IO_T, IO_V, L_Y, STEP
 from furuta.envs.lanes import Lanes
 from furuta.envs.render import frame
 
-
-def _mask_info(values: dict, mask: np.ndarray) -> dict:
-    """Gymnasium's vector info layout: each key with its ``_key`` mask."""
-    out = {}
-    for k, v in values.items():
-        out[k] = v
-        out["_" + k] = mask.copy()
-    return out
+#: the per-step info of a vector environment: key and slot of the exchange
+_INFO_SLOTS = (("t", IO_T), ("voltage", IO_V), ("energy", IO_E), ("step", IO_K))
 
 
 class FurutaVectorEnv(VectorEnv):
@@ -107,13 +101,16 @@ class FurutaVectorEnv(VectorEnv):
             if mask.shape != (n,) or mask.dtype != np.bool_:
                 raise EnvOptionError(f"reset option reset_mask must be a bool array of shape "
                                      f"({n},)")
-        states = None if state is None else np.broadcast_to(np.asarray(state, float), (n, 4))
+        states = None if state is None else check_states(state, n)
         lanes = self._lanes
         lanes.set_skip()
-        for i in np.flatnonzero(mask):
-            if seeds[i] is not None or self._generators[i] is None:
-                self._generators[i] = seeding.np_random(seeds[i])[0]
-            lanes.prepare_reset(i, self._generators[i], None if states is None else states[i])
+        todo = np.flatnonzero(mask)
+        gens = self._generators
+        for i in todo:
+            if seeds[i] is not None or gens[i] is None:
+                gens[i] = seeding.np_random(seeds[i])[0]
+        lanes.prepare_resets(todo, [gens[i] for i in todo],
+                             None if states is None else states[todo])
         lanes.run()
         self._done[mask] = False
         self._ready = True
@@ -121,41 +118,46 @@ class FurutaVectorEnv(VectorEnv):
 
     def step(self, actions):
         lanes = self._lanes
+        io, n = lanes.io, self.num_envs
         if not self._ready:
             raise EnvOptionError("call reset() before step()")
         a = np.asarray(actions, dtype=np.float64)
-        if a.size != self.num_envs:
-            raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
-        a = a.reshape(self.num_envs)
-        if not np.all(np.isfinite(a)):
+        if a.size != n:
+            raise ValueError(f"actions must have shape ({n}, 1), got {a.shape}")
+        a = a.reshape(n)
+        if not np.isfinite(a).all():
             raise ValueError(f"actions must be finite; lanes {np.flatnonzero(~np.isfinite(a))}"
                              " are not")
         mode = self.autoreset_mode
-        lanes.set_step(a)
-        if mode == AutoresetMode.NEXT_STEP:
-            for i in np.flatnonzero(self._done):
-                lanes.prepare_reset(i, self._generators[i])
-        elif mode == AutoresetMode.DISABLED and np.any(self._done):
-            raise EnvOptionError(f"lanes {np.flatnonzero(self._done)} have ended: reset them "
-                                 "with reset(options={'reset_mask': mask})")
+        io[IO_MODE] = STEP
+        io[IO_ACT] = a
+        ended = np.flatnonzero(self._done)
+        if ended.size:
+            if mode == AutoresetMode.NEXT_STEP:
+                gens = self._generators
+                lanes.prepare_resets(ended, [gens[i] for i in ended])
+            elif mode == AutoresetMode.DISABLED:
+                raise EnvOptionError(f"lanes {ended} have ended: reset them with "
+                                     "reset(options={'reset_mask': mask})")
         lanes.run()
         obs, rew = lanes.observations(), lanes.rewards()
         term, trunc = lanes.terminated(), lanes.truncated()
         done = term | trunc
         same = mode == AutoresetMode.SAME_STEP
-        info = self._info(np.ones(self.num_envs, dtype=np.bool_), None if same else done)
-        if same and np.any(done):
-            final = np.full(self.num_envs, None, dtype=object)
-            for i in np.flatnonzero(done):
-                final[i] = obs[i].copy()
+        info = self._info(None, None if same else done)
+        if same and done.any():
+            ended = np.flatnonzero(done)
+            final = np.full(n, None, dtype=object)
+            for i, row in zip(ended, obs[ended], strict=True):
+                final[i] = row
             info["final_obs"], info["_final_obs"] = final, done.copy()
             info["final_info"] = self._info(done, done)
             info["_final_info"] = done.copy()
             lanes.set_skip()
-            for i in np.flatnonzero(done):
-                lanes.prepare_reset(i, self._generators[i])
+            gens = self._generators
+            lanes.prepare_resets(ended, [gens[i] for i in ended])
             lanes.run()
-            obs[done] = lanes.observations()[done]
+            obs[ended] = io[IO_OBS:IO_OBS + 6, ended].T
             self._done[:] = False
         else:
             self._done = done
@@ -164,29 +166,36 @@ class FurutaVectorEnv(VectorEnv):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        L, io, v_max = self._lanes.L, self._lanes.io, self.config.v_max
-        return tuple(frame(L[i, L_TH], L[i, L_TH + 1], io[IO_V, i], v_max, p.Lr, p.Lp)
+        x, io, v_max = self._lanes.x, self._lanes.io, self.config.v_max
+        return tuple(frame(x[0, i], x[1, i], io[IO_V, i], v_max, p.Lr, p.Lp)
                      for i, p in enumerate(self._lanes.params))
 
     # -- the state, for tests and tools ------------------------------------------------------------
     @property
     def states(self) -> np.ndarray:
         """The true states of the lanes, ``(num_envs, 4)``."""
-        return self._lanes.L[:, L_TH:L_AD + 1].copy()
+        return self._lanes.x.T.copy()
 
     @property
     def measurements(self) -> np.ndarray:
         """What the sensors measured at each lane's last sample, ``(num_envs, 4)``."""
         return self._lanes.L[:, L_Y:L_Y + 4].copy()
 
-    def _info(self, mask: np.ndarray, done: np.ndarray | None = None) -> dict:
-        col = self._lanes.column
-        out = _mask_info({"t": col(IO_T), "voltage": col(IO_V), "energy": col(IO_E),
-                          "step": col(IO_K).astype(np.int64)}, mask)
-        if done is not None and np.any(done):
+    def _info(self, mask: np.ndarray | None, done: np.ndarray | None = None) -> dict:
+        """Gymnasium's vector info: each key with its ``_key`` mask (``mask``; None: every
+        lane), and ``metrics`` for the lanes in ``done``."""
+        io = self._lanes.io
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=np.bool_)
+        out = {}
+        for key, slot in _INFO_SLOTS:
+            out[key] = io[slot].astype(np.int64) if slot == IO_K else io[slot].copy()
+            out["_" + key] = mask.copy()
+        if done is not None and done.any():
+            ended = np.flatnonzero(done)
             met = np.full(self.num_envs, None, dtype=object)
-            for i in np.flatnonzero(done):
-                met[i] = self._lanes.metrics(i)
+            for i, m in zip(ended, self._lanes.metrics_of(ended), strict=True):
+                met[i] = m
             out["metrics"], out["_metrics"] = met, done.copy()
         return out
 
