@@ -147,7 +147,7 @@ class FurutaVectorEnv(VectorEnv):
         info = self._info(None, None if same else done)
         if same and done.any():
             ended = np.flatnonzero(done)
-            final = np.full(n, None, dtype=object)
+            final = np.empty(n, dtype=object)  # None but where a lane ended
             for i, row in zip(ended, obs[ended], strict=True):
                 final[i] = row
             info["final_obs"], info["_final_obs"] = final, done.copy()
@@ -193,7 +193,7 @@ class FurutaVectorEnv(VectorEnv):
             out["_" + key] = mask.copy()
         if done is not None and done.any():
             ended = np.flatnonzero(done)
-            met = np.full(self.num_envs, None, dtype=object)
+            met = np.empty(self.num_envs, dtype=object)  # None but where a lane ended
             for i, m in zip(ended, self._lanes.metrics_of(ended), strict=True):
                 met[i] = m
             out["metrics"], out["_metrics"] = met, done.copy()
