@@ -212,6 +212,14 @@ def test_randomize_names_the_uncertainty_set():
         assert true.params == v1.params != measured.params
     # unlike v1's, the measured set's cable spring is never 0
     assert measured.params.k_cable >= bounds["k_cable"][0] > 0.0
+    # another action scale holds on every drawn plant, without a warning: seed 3 draws a
+    # pendulum whose Jp is below half the thin rod's (the set allows it, docs/uncertainty.md)
+    low = make(randomize="measured", v_max=6.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        low.reset(seed=3)
+    p = low.params
+    assert p.v_max == 6.0 and p.Jp < 0.5 * p.Mp * p.Lp ** 2 / 12
     with pytest.raises(EnvOptionError, match="randomize.*'v1', 'measured'"):
         make(randomize="v2")
 

@@ -126,7 +126,7 @@ class EnvConfig:
     """The checked options of an environment (see the class docstring of the environments)."""
 
     params: Params          # the nominal plant, fidelity and v_max applied
-    preset_params: Params   # the preset alone (the nominal of the randomization)
+    preset_params: Params   # the preset with v_max (the nominal of the randomization)
     plant: str
     sensors: Sensors
     fidelity: str
@@ -187,6 +187,9 @@ def make_config(*, plant: str = "paper", preset=NOMINAL_PRESET, fidelity: str = 
         params, chain = apply_fidelity(preset_params, fidelity)
         if v_max is not None:
             params = params.with_(v_max=v_max)
+            # the nominal of the randomization keeps the action scale: every drawn plant then
+            # has it without a second, checked Params of its own
+            preset_params = preset_params.with_(v_max=v_max)
     except ParameterError as exc:
         raise EnvOptionError(f"option preset: {exc}") from None
     v_max = params.v_max
@@ -236,11 +239,10 @@ def check_states(state, n: int | None = None) -> np.ndarray:
 
 
 def random_params(config: EnvConfig, g: np.random.Generator) -> Params:
-    """One plant of the configuration's uncertainty set around its preset, drawn from ``g``,
-    with the environment's ``v_max``."""
+    """One plant of the configuration's uncertainty set around its preset, drawn from ``g``;
+    the sets leave ``v_max`` as the nominal has it, the environment's."""
     sampler = UNCERTAINTY_SETS[config.randomize][0]
-    params = sampler(1, seed=g, nominal=config.preset_params).params[0]
-    return params if params.v_max == config.v_max else params.with_(v_max=config.v_max)
+    return sampler(1, seed=g, nominal=config.preset_params).params[0]
 
 
 def draw_lanes(config: EnvConfig, generators, states=None
