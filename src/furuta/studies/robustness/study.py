@@ -76,6 +76,12 @@ def uncertainty_set(name: str, nominal: Params | None = None
     return ((lambda n, seed: sampler(n, seed, nominal=nominal)), design, describe(nominal))
 
 
+def study_sensors() -> Sensors:
+    """The study's sensors, whatever the set: the ``realistic`` chain (2048-count encoders,
+    50 rad/s velocity filters) of docs/hardware-realism.md."""
+    return apply_fidelity(get_preset(NOMINAL_PRESET), "realistic")[1]
+
+
 # ---- success and statistics -------------------------------------------------------------------
 def success_mask(met: np.ndarray, hold: float = HOLD) -> np.ndarray:
     """Boolean success per run (module docstring) from raw ``run_batch`` metrics."""
@@ -223,7 +229,7 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
     sample, centre, description = uncertainty_set(uncertainty, nominal)
     samples = sample(n_samples, seed)
     nominal = centre
-    _, sensors = apply_fidelity(get_preset(NOMINAL_PRESET), "realistic")
+    sensors = study_sensors()
     packed = [sc.pack(design or nominal) for sc in controllers]
     say(f"robustness: {len(samples)} samples x {len(controllers)} controllers x "
         f"{len(plants)} plants = {len(samples) * len(controllers) * len(plants)} runs "
