@@ -109,7 +109,8 @@ def no_effect(flag: str, name: str, args=None) -> CLIError:
     """``flag`` is not read by controller ``name``; when the controller is the command's
     default (no ``--controller``), say so and name the paper's law."""
     hint = ""
-    if args is not None and not given(args, "controller") and name != "tecs+lqr":
+    if (args is not None and not given(args, "controller")
+            and not hasattr(args, GAIN_SET_KEYS) and name != "tecs+lqr"):
         hint = " (the default controller; --controller tecs+lqr is the paper's law (25))"
     return CLIError(f"{flag} has no effect on --controller {name}{hint}: leave it out, or "
                     "choose a controller that uses it")

@@ -182,18 +182,13 @@ def validate_identify(args) -> SimpleNamespace:
         raise CLIError(str(exc)) from None
     longest = max(r.t[-1] - r.t[0] for r in records)
     shortest_period = min(r.period for r in records)
-    if args.horizon > longest:
-        raise CLIError(f"--horizon {args.horizon:g} s is longer than the longest record "
-                       f"({longest:.3g} s)")
-    if args.horizon < 4 * shortest_period:
-        raise CLIError(f"--horizon {args.horizon:g} s is shorter than four samples of the "
-                       f"records ({4 * shortest_period:.3g} s)")
-    if args.past > longest:
-        raise CLIError(f"--past {args.past:g} s is longer than the longest record "
-                       f"({longest:.3g} s)")
-    if args.past < 4 * shortest_period:
-        raise CLIError(f"--past {args.past:g} s is shorter than four samples of the records "
-                       f"({4 * shortest_period:.3g} s)")
+    for flag, span in (("--horizon", args.horizon), ("--past", args.past)):
+        if span > longest:
+            raise CLIError(f"{flag} {span:g} s is longer than the longest record "
+                           f"({longest:.3g} s)")
+        if span < 4 * shortest_period:
+            raise CLIError(f"{flag} {span:g} s is shorter than four samples of the records "
+                           f"({4 * shortest_period:.3g} s)")
     samples = sum(r.samples for r in (*records, *validate))
     if samples > IDENTIFY_LIMIT and not args.yes:
         raise CLIError(f"the records hold {fmt_count(samples)} samples, a fit of about "

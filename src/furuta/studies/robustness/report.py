@@ -42,11 +42,8 @@ def markdown_table(results: list[dict]) -> str:
         n = r["n"]
         lo, hi = r["ci95"]
         t = r["swing_up_time"]
-        th = r["max_theta_deg"]
         ts = "-" if t["median"] is None else f"{t['median']:.2f} ({t['p10']:.2f}-{t['p90']:.2f})"
-        ths = "-" if th["median"] is None else f"{th['median']:.0f} ({th['p90']:.0f})"
-        st = r["settle_time"]
-        sts = "-" if st["median"] is None else f"{st['median']:.2f} ({st['p90']:.2f})"
+        ths, sts = _q(r["max_theta_deg"], ".0f"), _q(r["settle_time"], ".2f")
         m = r["modes"]
         lines.append(
             f"| {r['label']} | {r['plant']} | {r['success_rate']:.1%} ({lo:.0%}-{hi:.0%}) | "

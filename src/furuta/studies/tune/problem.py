@@ -27,8 +27,12 @@ import numpy as np
 from furuta import __version__
 from furuta.control.registry import DEFAULT_GAINS
 from furuta.plant.params import get_preset
-from furuta.sim.fidelity import apply_fidelity
-from furuta.studies.robustness.study import UNCERTAINTY_SETS, run_grid, uncertainty_set
+from furuta.studies.robustness.study import (
+    UNCERTAINTY_SETS,
+    run_grid,
+    study_sensors,
+    uncertainty_set,
+)
 from furuta.studies.robustness.uncertainty import NOMINAL_PRESET, T_FINAL
 from furuta.studies.sweep.inputs import _KERNEL_LOCK
 from furuta.studies.tune.gainset import GainSet
@@ -158,8 +162,7 @@ class Evaluator:
             nominal = get_preset(defn.preset)
             self.design = (nominal if defn.controller_preset is None
                            else get_preset(defn.controller_preset))
-            # the study's sensors: realistic (2048 counts, 50 rad/s filters), as run_study
-            _, self.sensors = apply_fidelity(get_preset(NOMINAL_PRESET), "realistic")
+            self.sensors = study_sensors()  # the robustness study's, as run_study
             sample, _, self.description = uncertainty_set(defn.uncertainty, nominal)
             self.samples = sample(n, seed)
         self.v_max = nominal.v_max
