@@ -5,7 +5,6 @@ thread or several), and the three autoreset modes behave as Gymnasium documents 
 from __future__ import annotations
 
 import gymnasium as gym
-import numba
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
@@ -13,6 +12,7 @@ from gymnasium.vector import AutoresetMode
 import furuta.envs  # noqa: F401  (registers the environments)
 from furuta.envs import BalanceVectorEnv, EnvOptionError, SwingUpVectorEnv
 from furuta.envs.lanes import PARALLEL_FROM
+from furuta.sim.threads import num_threads
 
 
 def single_runs(env_id, seeds, acts, **kw):
@@ -88,7 +88,7 @@ def test_lanes_stepped_in_parallel_threads_are_the_single_environment():
     n, steps, seed = PARALLEL_FROM + 44, 40, 3
     acts = np.random.default_rng(1).uniform(-1, 1, (steps, n, 1)).astype(np.float32)
     envs = gym.make_vec("furuta/Balance-v0", num_envs=n)
-    assert len(envs.unwrapped._lanes.groups) == min(numba.get_num_threads(), n // 16)
+    assert len(envs.unwrapped._lanes.groups) == min(num_threads(), n // 16)
     vec = vector_run("furuta/Balance-v0", n, seed, acts)
     lanes = [0, 1, n // 2, n - 1]
     singles = single_runs("furuta/Balance-v0", [seed + i for i in lanes], acts[:, lanes])

@@ -8,6 +8,8 @@ equations from several modules, so editing ``model.py`` would leave a stale comp
 after a hash of the package's source files that hold compiled code (and of the numba
 version): any change to one of them gives a new folder.
 A user's own ``NUMBA_CACHE_DIR`` is respected.
+
+A kernel's first compilation takes seconds; :func:`first_call` says so while it happens.
 """
 
 from __future__ import annotations
@@ -17,10 +19,14 @@ import importlib
 import importlib.util
 import os
 import shutil
+import threading
 import time
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from importlib.metadata import entry_points
 from pathlib import Path
+from typing import TextIO
 
 import numba
 from numba.core.errors import NumbaExperimentalFeatureWarning
@@ -29,8 +35,17 @@ from numba.core.errors import NumbaExperimentalFeatureWarning
 #: lets divisions by zero give inf/nan (caught by the divergence check) instead of raising, and
 #: removes a branch from every division on the hot path.
 JIT = {"cache": True, "error_model": "numpy"}
-#: the small hot functions are inlined into their callers (no call or reference-count cost)
-JIT_INLINE = {**JIT, "inline": "always"}
+#: the hot functions are inlined into their callers (no call cost, values kept in registers) by
+#: LLVM: ``forceinline`` marks them ``alwaysinline``.  numba's own IR inliner
+#: (``inline="always"``) gave the same machine code, but it re-translated and re-typed every
+#: inlined body, nested bodies included, at every call site: the closed-loop kernel spent 52 s
+#: of its 62 s first compilation there on the 2-core development machine (issue 11).  Each such
+#: function is also compiled and cached on its own, so a kernel compiled later (the batch after
+#: the single run) loads its callees from the cache instead of compiling them again.
+JIT_INLINE = {**JIT, "forceinline": True}
+#: the leaves (small functions whose callees, if any, are leaves too) are
+#: inlined by numba's IR inliner, which is cheap for them and spares a compilation of their own
+JIT_LEAF = {**JIT, "inline": "always"}
 
 
 #: swing-up laws from other packages: ``module:Class`` entries in this environment variable
@@ -115,3 +130,74 @@ def _prune(base: Path, keep: Path, max_age_s: float = 3 * 86400) -> None:
                 shutil.rmtree(d, ignore_errors=True)
         except OSError:
             pass
+
+
+# ---- what a user sees while a kernel compiles ---------------------------------------------
+# The first call of a compiled kernel in a process either loads it from the cache (well under a
+# second) or, once per machine and source version, compiles it (seconds).  first_call() wraps
+# such a call: when it lasts longer than NOTICE_AFTER_S it is a compilation, and one line says
+# what is compiled, that it happens once and about how long it takes; a second line gives the
+# time it took.  The lines go to the stream set by notify_compilations() (the command line sets
+# standard error when it is a terminal); scripts and the library stay silent unless they ask.
+
+#: a first call that lasts longer than this is a compilation (a cache load takes < 0.5 s)
+NOTICE_AFTER_S = 1.0
+
+#: compile time of each kernel on an empty cache [s], measured on the 2-core development machine
+#: (2-vCPU Xeon @ 2.0 GHz, 2026-12-17, ``furuta bench --startup`` measures them on any machine);
+#: a kernel compiled after another loads the callees they share from the cache
+COMPILE_S = {
+    "the model for complex numbers": 3.0,
+    "the closed-loop kernel": 15.0,
+    "the batch kernel": 8.0,
+    "the one-sample stepper": 6.0,
+    "the environment kernel": 10.0,
+    "the identification kernel": 6.0,
+}
+
+_STREAM: list[TextIO | None] = [None]
+
+
+def notify_compilations(stream: TextIO | None) -> None:
+    """Send the compilation notices to ``stream`` (``None``: no notices, the default)."""
+    _STREAM[0] = stream
+
+
+@contextmanager
+def first_call(what: str, *, stream: TextIO | None = None,
+               after_s: float = NOTICE_AFTER_S) -> Iterator[None]:
+    """Around the first call of the kernel ``what`` (a key of :data:`COMPILE_S`) in this
+    process: announce it on ``stream`` (default: the one set by :func:`notify_compilations`)
+    if it lasts longer than ``after_s``."""
+    out = stream if stream is not None else _STREAM[0]
+    if out is None:
+        yield
+        return
+    shown = threading.Event()
+    lock = threading.Lock()
+    ended = [False]
+    about = COMPILE_S.get(what)
+    hint = f", about {about:.0f} s on a 2-core machine" if about else ""
+
+    def announce() -> None:
+        with lock:
+            if ended[0]:
+                return
+            out.write(f"furuta: compiling {what}, once per machine{hint} ...\n")
+            out.flush()
+            shown.set()
+
+    t0 = time.perf_counter()
+    timer = threading.Timer(after_s, announce)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        with lock:
+            ended[0] = True
+        timer.cancel()
+        if shown.is_set():
+            out.write(f"furuta: compiled {what} in {time.perf_counter() - t0:.1f} s "
+                      "(kept in the cache for the next runs)\n")
+            out.flush()

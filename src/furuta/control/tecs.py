@@ -31,27 +31,27 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT, JIT_INLINE
+from furuta._jit import JIT, JIT_INLINE, JIT_LEAF
 from furuta.control.feedback_linearization import fl_voltage
 from furuta.control.gains import gain
 from furuta.control.law import SwingLaw
 from furuta.plant.dynamics import LP, LR, MP, G, pendulum_inertia
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def J_bar(pm):
     """``J̄ = 2 Jp + 1/2 Mp Lp^2`` (below eq. 3), i.e. twice the pendulum's inertia about its
     pivot (:func:`furuta.plant.dynamics.pendulum_inertia`)."""
     return 2.0 * pendulum_inertia(pm)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def beta(pm):
     """``beta = g / Le = g Mp Lp / J̄`` (eqs. 19, 25)."""
     return pm[G] * pm[MP] * pm[LP] / J_bar(pm)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def L_e(pm):
     """Equivalent pendulum length ``Le = J̄ / (Mp Lp)`` (below eq. 19)."""
     return J_bar(pm) / (pm[MP] * pm[LP])
@@ -63,7 +63,7 @@ def energy_H(alpha, alpha_dot, pm):
     return 0.5 * J_bar(pm) * alpha_dot**2 + pm[MP] * pm[LP] * pm[G] * (1.0 - np.cos(alpha))
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def phi(alpha):
     """Shaping function ``Phi(a) = cos^2 a / (1 + cos^2 a)``, eq. (20)."""
     c2 = np.cos(alpha) ** 2
@@ -88,7 +88,7 @@ def energy_rate_error(alpha, alpha_ddot, kappa, pm):
     return total_energy_rate(alpha, alpha_ddot, pm) - desired_energy_rate(alpha, kappa, pm)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def swing_shape(alpha):
     """``cos a sin a / (1 + cos^2 a)``: the state dependence of the law (22)."""
     c = np.cos(alpha)

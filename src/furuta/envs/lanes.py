@@ -15,11 +15,9 @@ same.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
-import numba
 import numpy as np
 
+from furuta._jit import first_call
 from furuta.envs.config import EnvConfig, draw_lanes
 from furuta.envs.kernel import (
     CFG,
@@ -48,19 +46,11 @@ from furuta.envs.kernel import (
     env_lanes,
 )
 from furuta.sim.metrics import N_MET, metrics_dict
+from furuta.sim.threads import num_threads, run_parts
 
 #: lanes below which a step runs on the calling thread only (handing work to a thread costs
 #: more than it saves)
 PARALLEL_FROM = 256
-_POOL: list = [None, 0]  # the executor and its number of threads
-
-
-def _pool(workers: int) -> ThreadPoolExecutor:
-    """The threads that step the other groups of lanes (the kernel releases the GIL)."""
-    if _POOL[0] is None or _POOL[1] < workers:
-        _POOL[:] = [ThreadPoolExecutor(max_workers=workers, thread_name_prefix="furuta-lanes"),
-                    workers]
-    return _POOL[0]
 
 
 class Lanes:
@@ -79,7 +69,7 @@ class Lanes:
         self.x = self.io[IO_TH:IO_AD + 1]
         self.params = [config.params] * n
         self.catch = float(config.cfg[CFG.at.catch])
-        groups = min(numba.get_num_threads(), max(1, n // 16)) if n >= PARALLEL_FROM else 1
+        groups = min(num_threads(), max(1, n // 16)) if n >= PARALLEL_FROM else 1
         cuts = np.linspace(0, n, groups + 1).round().astype(np.int64)
         self.groups = [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
 
@@ -88,12 +78,15 @@ class Lanes:
         """One step of every lane with the modes and actions set (groups of lanes in parallel
         threads, the first on this one); returns the number of non-finite actions."""
         P, L, cfg, io, groups = self.P, self.L, self.cfg, self.io, self.groups
+        if not env_lanes.signatures:  # compile (or load) once, on this thread
+            with first_call("the environment kernel"):
+                return self._run_groups(P, L, cfg, io, groups)
+        return self._run_groups(P, L, cfg, io, groups)
+
+    def _run_groups(self, P, L, cfg, io, groups) -> int:
         if len(groups) == 1:
             return env_lanes(0, self.n, P, L, cfg, io)
-        pool = _pool(len(groups) - 1)
-        others = [pool.submit(env_lanes, lo, hi, P, L, cfg, io) for lo, hi in groups[1:]]
-        bad = env_lanes(groups[0][0], groups[0][1], P, L, cfg, io)
-        return bad + sum(f.result() for f in others)
+        return sum(run_parts(env_lanes, [(lo, hi, P, L, cfg, io) for lo, hi in groups]))
 
     def prepare_resets(self, lanes, generators, states=None) -> None:
         """Draw the starts of lanes ``lanes`` (indices), lane ``lanes[k]`` from

@@ -48,7 +48,7 @@ import math
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT, JIT_INLINE
+from furuta._jit import JIT, JIT_INLINE, JIT_LEAF
 from furuta.layout import Layout
 from furuta.plant.params import FIELDS, Params
 
@@ -102,7 +102,7 @@ S1, S2, S3, S4, S5, S6, S7, S8 = _S
 C1, C2, C3, C4, C5, C6, C7, C8, C9 = _C
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def sincos(x):
     """``(sin x, cos x)`` in plain IEEE arithmetic: reduction by ``pi/2``, Taylor polynomials.
 
@@ -134,20 +134,20 @@ def sincos(x):
     return sn, cs
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def wrap(a):
     """Wrap an angle to [-pi, pi)."""
     return a - 2.0 * np.pi * np.floor((a + np.pi) / (2.0 * np.pi))
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def pendulum_inertia(p):
     """``m22 = Jp + Mp Lp^2/4``: the pendulum's inertia about its pivot (eq. 1, second row of
     the mass matrix); the paper's ``J̄`` is ``2 m22`` (:func:`furuta.control.tecs.J_bar`)."""
     return p[JP] + 0.25 * p[MP] * p[LP] * p[LP]
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def mass_matrix_sc(s, c, p):
     """Entries ``(m11, m12, m22)`` of the inertia matrix M(alpha) for ``s, c = sin, cos alpha``."""
     b = 0.25 * p[MP] * p[LP] * p[LP] + p[RIGID] * p[JP]
@@ -162,7 +162,7 @@ def mass_matrix(alpha, p):
     return mass_matrix_sc(np.sin(alpha), np.cos(alpha), p)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def bias_forces_sc(s, c, theta_dot, alpha_dot, p):
     """Coriolis/centrifugal terms ``(h1, h2)`` (eq. 1) for ``s, c = sin, cos alpha``."""
     b = 0.25 * p[MP] * p[LP] * p[LP] + p[RIGID] * p[JP]
@@ -177,7 +177,7 @@ def bias_forces(alpha, theta_dot, alpha_dot, p):
     return bias_forces_sc(np.sin(alpha), np.cos(alpha), theta_dot, alpha_dot, p)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def potential_forces_sc(theta, s, p):
     """Gradient of the potential ``(dV/dtheta, dV/dalpha)``: cable spring and gravity (eq. 1)."""
     return p[KCABLE] * theta, 0.5 * p[MP] * p[LP] * p[G] * s
@@ -189,7 +189,7 @@ def potential_forces(theta, alpha, p):
     return potential_forces_sc(theta, np.sin(alpha), p)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def smooth_sign(u):
     """``tanh(u)``, also for complex ``u`` with a large real part (complex-step linearization).
 
@@ -204,7 +204,7 @@ def smooth_sign(u):
     return s * (1.0 - e) / (1.0 + e)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def friction_forces(theta_dot, alpha_dot, p):
     """Dissipative joint torques ``(f1, f2)`` (viscous plus smooth Coulomb), to be subtracted."""
     f1 = p[DR] * theta_dot
@@ -216,13 +216,13 @@ def friction_forces(theta_dot, alpha_dot, p):
     return f1, f2
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def motor_torque(voltage, theta_dot, p):
     """DC motor torque ``tau = kt (V - km theta_dot) / Rm`` (eq. 1, right-hand side)."""
     return p[KT] * (voltage - p[KM] * theta_dot) / p[RM]
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def amplifier(v_command, p):
     """Voltage reaching the motor: saturation at ``+-v_max``, then the amplifier dead band."""
     v = min(max(v_command, -p[VMAX]), p[VMAX])

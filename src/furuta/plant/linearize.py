@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
+from furuta._jit import first_call
 from furuta.plant.dynamics import accelerations
 
 
@@ -22,6 +24,9 @@ def linearize(p: np.ndarray, x_eq, v_eq: float = 0.0) -> tuple[np.ndarray, np.nd
     """
     x_eq = np.asarray(x_eq, dtype=float)
     pc = p.astype(np.complex128)
+    if not any(sig[0] == numba.complex128 for sig in accelerations.signatures):
+        with first_call("the model for complex numbers"):  # the first linearization compiles
+            accelerations(0j, 0j, 0j, 0j, 0j, pc)
     h = 1e-30
     A = np.zeros((4, 4))
     B = np.zeros((4, 1))

@@ -1,4 +1,4 @@
-"""Batch simulation: many closed-loop runs in one compiled, parallel kernel.
+"""Batch simulation: many closed-loop runs in one compiled kernel, on every core.
 
 Runs are advanced :data:`LANES` at a time by one thread (:func:`run_lanes`), in lockstep: at
 each sample every lane does the discrete part of the loop with the same function as a single
@@ -18,11 +18,13 @@ without copying.
 
 from __future__ import annotations
 
+import time
+
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from furuta._jit import JIT, JIT_INLINE
+from furuta._jit import JIT, JIT_INLINE, first_call
 from furuta.constants import DEFAULT_RATE
 from furuta.control.supervisor import C_CATCH, C_MODEL, CSTATE0, N_CSTATE, N_CTRL
 from furuta.plant.dynamics import N_PLANT, TAU_CP, TAU_CR, rk4_step
@@ -30,6 +32,7 @@ from furuta.sim._tuples import column_tuple_with, row_tuple
 from furuta.sim.loop import sample_control
 from furuta.sim.metrics import N_MET, check_divergence, metrics_dict, metrics_init
 from furuta.sim.sensors import FILTER0, N_SENS, N_SSTATE, seed_rng
+from furuta.sim.threads import num_threads, run_parts
 
 #: runs advanced together by one thread; their integration is one SIMD loop over the lanes
 LANES = 16
@@ -82,7 +85,8 @@ def run_lanes(runs, x0, plants, ctrls, sens, seeds, periods, counts, substeps, o
         CST[j, 0], CST[j, 1] = CSTATE0
         seed_rng(seeds[i], rng)
         STATE[j] = rng[0]
-        P[:, j] = plants[i]
+        for r in range(N_PLANT):  # element by element: no shape check to compile
+            P[r, j] = plants[i, r]
         coulomb = coulomb or plants[i, TAU_CR] != 0.0 or plants[i, TAU_CP] != 0.0
         metrics_init(MET[j], ctrls[i, C_CATCH])
         n_max = max(n_max, counts[i])
@@ -130,20 +134,20 @@ def run_lanes(runs, x0, plants, ctrls, sens, seeds, periods, counts, substeps, o
                                                   MET[j]):
                 active[j] = False
     for j in range(w):
-        out[runs[j], :] = MET[j]
+        for r in range(N_MET):
+            out[runs[j], r] = MET[j, r]
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
-def _batch_kernel(order, bounds, n_threads, x0, plants, ctrls, sens, seeds, periods, counts,
-                  substeps, out):
-    # compiled for one signature only (_KERNEL_SIG, see _kernel)
-    # thread t takes groups t, t + n_threads, ...: with the groups longest first
-    # (lane_groups) every thread gets a similar mix of long and short runs
-    n_groups = bounds.shape[0] - 1
-    for t in prange(n_threads):
-        for g in range(t, n_groups, n_threads):
-            run_lanes(order[bounds[g]:bounds[g + 1]], x0, plants, ctrls, sens, seeds, periods,
-                      counts, substeps, out)
+@njit(**JIT, nogil=True)
+def run_groups(first, stride, order, bounds, x0, plants, ctrls, sens, seeds, periods, counts,
+               substeps, out):
+    """Groups ``first, first + stride, ...`` of the batch (group ``g`` is the runs
+    ``order[bounds[g]:bounds[g + 1]]``), one :func:`run_lanes` call each.  It releases the GIL:
+    :func:`run_batch` gives thread ``t`` of ``stride`` the groups from ``t``, so with the groups
+    longest first (:func:`lane_groups`) every thread gets a similar mix of long and short runs."""
+    for g in range(first, bounds.shape[0] - 1, stride):
+        run_lanes(order[bounds[g]:bounds[g + 1]], x0, plants, ctrls, sens, seeds, periods,
+                  counts, substeps, out)
 
 
 _I1, _F1 = numba.int64[::1], numba.float64[::1]
@@ -151,19 +155,32 @@ _SHARED_OR_PER_RUN = numba.types.Array(numba.float64, 2, "A", readonly=True)
 #: the one signature of the batch kernel: the plant, controller and sensor blocks are typed
 #: as read-only arrays of any layout, so a block shared by every run (a zero-stride broadcast)
 #: and a block with one row per run (C-contiguous) use the same machine code.  Left to itself,
-#: numba compiles one kernel per combination of the two (8 of them, minutes each).
-_KERNEL_SIG = (_I1, _I1, numba.int64, numba.float64[:, ::1], _SHARED_OR_PER_RUN,
+#: numba compiles one kernel per combination of the two (8 of them).
+_KERNEL_SIG = (numba.int64, numba.int64, _I1, _I1, numba.float64[:, ::1], _SHARED_OR_PER_RUN,
                _SHARED_OR_PER_RUN, _SHARED_OR_PER_RUN, numba.uint64[::1], _F1, _I1, _I1,
                numba.float64[:, ::1])
+
+#: the time the first :func:`_kernel` call of this process took
+_READY_S: list[float] = []
 
 
 def _kernel():
     """The batch kernel, compiled (or loaded from the cache) for :data:`_KERNEL_SIG` on first
     use; later calls convert their arguments to that signature instead of compiling again."""
-    if not _batch_kernel.signatures:
-        _batch_kernel.compile(_KERNEL_SIG)
-        _batch_kernel.disable_compile()
-    return _batch_kernel
+    if not run_groups.signatures:
+        t0 = time.perf_counter()
+        with first_call("the batch kernel"):
+            run_groups.compile(_KERNEL_SIG)
+        run_groups.disable_compile()
+        _READY_S.append(time.perf_counter() - t0)
+    return run_groups
+
+
+def kernel_ready_s() -> float:
+    """Seconds this process spent getting the batch kernel ready: its compilation, or its load
+    from the cache (once per process; a Dask worker reports it to the sweep summary)."""
+    _kernel()
+    return _READY_S[0]
 
 
 def lane_groups(counts: np.ndarray, substeps: np.ndarray, lanes: int = LANES
@@ -225,10 +242,11 @@ def run_batch(x0, plants, ctrls, sens, *, seeds=0, rate=DEFAULT_RATE, t_final=10
     if n == 0:
         return out
     order, bounds = lane_groups(counts, substeps)
-    _kernel()(order, bounds, numba.get_num_threads(), x0,
-                  _rows(plants, n, N_PLANT, "plants"), _rows(ctrls, n, N_CTRL, "ctrls"),
-                  _rows(sens, n, N_SENS, "sens"), _per_run(seeds, n, np.uint64, "seeds"),
-                  1.0 / rate, counts, substeps, out)
+    stride = max(1, min(num_threads(), len(bounds) - 1))
+    args = (order, bounds, x0, _rows(plants, n, N_PLANT, "plants"),
+            _rows(ctrls, n, N_CTRL, "ctrls"), _rows(sens, n, N_SENS, "sens"),
+            _per_run(seeds, n, np.uint64, "seeds"), 1.0 / rate, counts, substeps, out)
+    run_parts(_kernel(), [(t, stride) + args for t in range(stride)])
     return out
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT, JIT_INLINE
+from furuta._jit import JIT, JIT_INLINE, JIT_LEAF
 from furuta.constants import ENCODER_COUNTS
 from furuta.layout import Layout
 
@@ -101,7 +101,7 @@ QUBE_PYTHON = Sensors(counts=ENCODER_COUNTS, filter=True, wc_theta=50.0, wc_alph
 # ---- random numbers: a tiny seeded generator carried in the run state -------------------------
 # The hot loop threads the generator state through as a value (functions return the new
 # state); the ``rng`` array versions below wrap the same functions for callers holding arrays.
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def rng_next(state):
     """xorshift64* step: ``(u, new_state)`` with ``u`` uniform in (0, 1)."""
     x = state
@@ -147,7 +147,7 @@ def make_rng(seed: int) -> np.ndarray:
 
 
 # ---- measurement and actuation ----------------------------------------------------------------
-@njit(**JIT_INLINE)
+@njit(**JIT_LEAF)
 def quantize(angle, counts):
     """Encoder reading: the angle rounded to the nearest of ``counts`` steps per revolution."""
     q = 2.0 * np.pi / counts

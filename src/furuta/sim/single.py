@@ -14,9 +14,11 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Callable
+from contextlib import nullcontext
 
 import numpy as np
 
+from furuta._jit import first_call
 from furuta.constants import CATCH, DEFAULT_RATE
 from furuta.control.feedback_linearization import controller_model
 from furuta.control.registry import build_controller
@@ -115,8 +117,9 @@ def simulate(
         raise SimulationError("a Python callable controller needs engine='python' or 'scipy'")
     c = controller.pack(pm) if packed else None
     if engine == "compiled":
-        m = run_kernel(x0, p, c, s, T, n, int(substeps), rng, True, out_t, out_x, out_v,
-                       out_mode, met)
+        with first_call("the closed-loop kernel") if not run_kernel.signatures else nullcontext():
+            m = run_kernel(x0, p, c, s, T, n, int(substeps), rng, True, out_t, out_x, out_v,
+                           out_mode, met)
     else:
         m = _run_python(x0, p, c, controller, s, T, n, int(substeps), rng, out_t, out_x, out_v,
                         out_mode, met, engine == "scipy")

@@ -24,6 +24,7 @@ from furuta.sim.loop import integrate, run_kernel
 from furuta.sim.metrics import N_MET
 from furuta.sim.sensors import IDEAL, QUBE, make_rng
 from furuta.sim.stepper import ClosedLoop
+from furuta.sim.threads import limit_threads, num_threads
 
 
 def machine() -> dict:
@@ -191,17 +192,14 @@ def bench_batch(*, quick: bool = False, say=print) -> dict:
         best = min(best, time.perf_counter() - t0)
     steps = n_runs * t_final * 1000
     sps = steps / best
-    threads = numba.get_num_threads()
+    threads = num_threads()
     say(f"batch: {n_runs} runs x {t_final:g} s at 1 kHz in {best:.2f} s = {sps:.3g} closed-loop "
         f"RK4 steps/s on {threads} threads (first call {compile_s:.2f} s); {N_MET * 8} bytes of "
         "metrics per run")
-    numba.set_num_threads(1)
-    try:
+    with limit_threads(1):
         t0 = time.perf_counter()
         run_batch(x0[: n_runs // 4], p, c, s, t_final=t_final)
         one = steps / 4 / (time.perf_counter() - t0)
-    finally:
-        numba.set_num_threads(threads)
     say(f"batch on one thread: {one:.3g} steps/s ({LANES} runs per SIMD group); "
         f"{threads} threads are {sps / one:.2f}x faster")
     acc = _step_accuracy(x0[:256], p, c, s, t_final)

@@ -4,7 +4,9 @@ A window starts from an estimated state and is integrated sample by sample with 
 voltages, by the model's own RK4 step (:func:`furuta.plant.dynamics.rk4_step`, the function
 every simulator of the package calls), for several parameter sets at once: the current estimate
 and its finite-difference perturbations, so that one call gives a whole Jacobian.  The windows
-and the parameter sets are independent, so they are spread over the cores (``prange``).
+and the parameter sets are independent, so they are spread over the cores: :func:`predict_windows`
+runs the jobs of one slice and releases the GIL, and :func:`predict_all` gives each thread a slice
+(:mod:`furuta.sim.threads`).
 
 Why a kernel of its own: :func:`furuta.simulate` and :func:`furuta.sim.batch.run_batch` run a
 closed loop (sensors, supervisor, controller) and ``run_batch`` keeps only the metrics, while a
@@ -26,17 +28,19 @@ first sample of a record the motor is taken to be at 0 V.  The prediction is con
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from furuta._jit import JIT
+from furuta._jit import JIT, first_call
 from furuta.plant.dynamics import N_PLANT, amplifier, rk4_step
+from furuta.sim.threads import num_threads, run_parts
 
 
-@njit(parallel=True, **JIT)
-def predict_windows(plants, delays, substeps, kind, x0, start, length, lo, offset, volts, hold,
-                    out):
-    """Predicted ``(theta, alpha)`` of every window for every parameter set.
+@njit(**JIT, nogil=True)
+def predict_windows(first, last, plants, delays, substeps, kind, x0, start, length, lo, offset,
+                    volts, hold, out):
+    """Predicted ``(theta, alpha)`` of jobs ``first .. last - 1``, job ``s * W + w`` being
+    window ``w`` of ``W`` for parameter set ``s`` (:func:`predict_all` runs every job).
 
     ``plants`` is ``(S, K, N_PLANT)``: set ``s`` in its variant ``kind[w]`` for window ``w``
     (e.g. the arm held fixed); ``delays`` ``(S,)`` input delays [s]; ``substeps`` ``(S,)`` RK4
@@ -48,7 +52,7 @@ def predict_windows(plants, delays, substeps, kind, x0, start, length, lo, offse
     """
     n_sets = plants.shape[0]
     n_win = x0.shape[0]
-    for job in prange(n_sets * n_win):
+    for job in range(first, min(last, n_sets * n_win)):
         s = job // n_win
         w = job - s * n_win
         p = to_fixed_tuple(plants[s, kind[w]], N_PLANT)
@@ -83,3 +87,18 @@ def predict_windows(plants, delays, substeps, kind, x0, start, length, lo, offse
                 th, al, thd, ald = rk4_step(th, al, thd, ald, v, hs, p)
             out[s, o + j + 1, 0] = th
             out[s, o + j + 1, 1] = al
+
+
+def predict_all(plants, delays, substeps, kind, x0, start, length, lo, offset, volts, hold,
+                out) -> None:
+    """Every job of :func:`predict_windows`, in one contiguous slice of jobs per thread."""
+    jobs = plants.shape[0] * x0.shape[0]
+    n = max(1, min(num_threads(), jobs))
+    cuts = np.linspace(0, jobs, n + 1).round().astype(np.int64)
+    if not predict_windows.signatures:  # compile (or load) on this thread, then spread the work
+        with first_call("the identification kernel"):
+            predict_windows(0, 0, plants, delays, substeps, kind, x0, start, length, lo, offset,
+                            volts, hold, out)
+    run_parts(predict_windows, [(int(a), int(b), plants, delays, substeps, kind, x0, start,
+                                 length, lo, offset, volts, hold, out)
+                                for a, b in zip(cuts[:-1], cuts[1:], strict=True)])

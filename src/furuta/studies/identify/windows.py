@@ -11,7 +11,7 @@ error at 40, 100 and 200 ms is measured.  An evaluation window begins ``past`` (
 (as a controller's observer would), then predicts.
 
 A window is predicted from its estimated start state with the recorded voltages
-(:func:`furuta.studies.identify.kernel.predict_windows`).  A record whose pendulum angle was not
+(:func:`furuta.studies.identify.kernel.predict_all`).  A record whose pendulum angle was not
 logged has a single window from its first sample, with the pendulum taken to hang at rest there
 (its state cannot be estimated later on).
 """
@@ -32,7 +32,7 @@ from furuta.studies.identify.data import (
     segments,
     usable_mask,
 )
-from furuta.studies.identify.kernel import predict_windows
+from furuta.studies.identify.kernel import predict_all
 
 #: length [s] of the evaluation windows: the longest lead time reported
 EVAL_HORIZON = 0.2
@@ -253,8 +253,8 @@ class Predictor:
         self.substeps = max(self.substeps, max(self.stiff_substeps(v) for v in value_sets))
         subs = np.full(len(value_sets), self.substeps, dtype=np.int64)
         x0 = w.x0 if x0 is None else x0
-        predict_windows(plants, delays, subs, w.kind, np.ascontiguousarray(x0), w.start,
-                        w.length, w.lo, w.offset, self.data.volts, self.data.hold, out)
+        predict_all(plants, delays, subs, w.kind, np.ascontiguousarray(x0), w.start,
+                    w.length, w.lo, w.offset, self.data.volts, self.data.hold, out)
         for s, v in enumerate(value_sets):
             off = float(v.get("alpha_offset", 0.0))
             if off:

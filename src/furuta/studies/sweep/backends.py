@@ -19,9 +19,9 @@ import re
 import time
 from collections.abc import Callable, Iterator
 
-import numba
 import numpy as np
 
+from furuta.sim.threads import num_threads
 from furuta.studies.sweep.definition import SweepDefinition
 from furuta.studies.sweep.prepare import compute_chunk
 
@@ -58,7 +58,7 @@ class LocalBackend:
         return 1.0
 
     def describe(self) -> str:
-        return f"this machine ({numba.get_num_threads()} threads)"
+        return f"this machine ({num_threads()} threads)"
 
     def close(self) -> None:
         pass
