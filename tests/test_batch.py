@@ -21,6 +21,7 @@ from furuta.sim._tuples import row_tuple
 from furuta.sim.batch import LANES, lane_groups, lane_plant, metrics_table, run_batch
 from furuta.sim.metrics import N_MET
 from furuta.sim.sensors import IDEAL, QUBE, Sensors
+from furuta.sim.threads import limit_threads, num_threads
 
 
 # ---- sine and cosine ---------------------------------------------------------------------------
@@ -173,6 +174,17 @@ def test_batch_results_do_not_depend_on_order_or_grouping(mixed):
     assert rows == [singles[i] for i in perm]
     one = metrics_table(run_batch(**_positional({k: v[3:4] for k, v in args.items()})))
     assert one == [singles[3]]
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_batch_results_do_not_depend_on_the_number_of_threads(mixed, threads):
+    """The groups are spread over Python threads (furuta.sim.threads): 1 thread, and 3 threads
+    on 2 cores (more parts than cores, one group per part or more), give the single runs."""
+    _, singles, args = mixed
+    with limit_threads(threads):
+        assert num_threads() == threads
+        rows = metrics_table(run_batch(**_positional(args)))
+    assert rows == singles
 
 
 def test_batch_metrics_memory_and_shapes():

@@ -4,6 +4,7 @@ finished on the cluster."""
 
 from __future__ import annotations
 
+import json
 import os
 
 import pyarrow.parquet as pq
@@ -46,6 +47,17 @@ def test_cluster_table_equals_local_table(cluster, local, tmp_path):
     a, b = table(out), table(local)
     assert a.num_rows == 12 and a.equals(b)
     assert sorted(os.listdir(out / CHUNK_DIR)) == sorted(os.listdir(local / CHUNK_DIR))
+    # each worker process got the kernel ready once, and the summary says what it cost
+    ready = json.loads((out / "summary.json").read_text())["timing"]["kernel_ready_s"]
+    assert sorted(ready) == sorted(cluster.scheduler_info["workers"])
+    assert all(s > 0.0 for s in ready.values())
+    again = sb.DaskBackend(cluster.scheduler_address)
+    try:  # asked again, every worker reports its first (and only) preparation
+        assert again.kernel_ready() == ready
+    finally:
+        again.close()
+    assert list(json.loads((local / "summary.json").read_text())["timing"]["kernel_ready_s"]
+                ) == ["this machine"]
 
 
 def test_sweep_started_locally_finishes_on_the_cluster(cluster, local, tmp_path, monkeypatch):

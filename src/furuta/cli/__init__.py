@@ -17,6 +17,7 @@ import sys
 import warnings
 
 from furuta import __version__
+from furuta._jit import notify_compilations
 from furuta.cli.checks import check_repeats, track_options
 from furuta.cli.common import EXIT_USAGE, CLIError, _Parser
 
@@ -66,6 +67,8 @@ def _shared_parser() -> _Parser:
 
 def _main(argv: list[str] | None, *, work: bool, parser: _Parser | None = None) -> int:
     parser = parser or build_parser()
+    if work and sys.stderr.isatty():  # a person is waiting: say when a kernel compiles
+        notify_compilations(sys.stderr)
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning

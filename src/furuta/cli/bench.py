@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from furuta.cli.common import CLIError
+
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="measure simulation speed")
@@ -18,15 +20,39 @@ def register(sub) -> None:
     p.add_argument("--cold-reproduce", action="store_true",
                    help="with --startup: also time the first `furuta reproduce` on an empty "
                    "cache (several minutes)")
-    p.set_defaults(func=cmd_bench)
+    p.add_argument("--baseline", metavar="DIR",
+                   help="with --startup: also measure the source tree DIR (e.g. a git worktree "
+                   "of an older commit), alternating with this installation: before/after")
+    p.set_defaults(func=cmd_bench, validate=validate_bench)
 
 
-def cmd_bench(args) -> int:
+def validate_bench(args) -> None:
+    """Every input checked before anything runs: the --startup options need --startup, and the
+    baseline must be a furuta source tree."""
+    if not args.startup:
+        for flag in ("warm_only", "cold_reproduce", "baseline"):
+            if getattr(args, flag):
+                raise CLIError(f"--{flag.replace('_', '-')} needs --startup")
+    elif args.no_batch:
+        raise CLIError("--no-batch applies to the throughput benchmark, not to --startup")
+    elif args.warm_only and args.cold_reproduce:
+        raise CLIError("--cold-reproduce measures an empty cache, which --warm-only skips")
+    if args.baseline is not None:
+        from furuta.studies.startup import check_baseline  # lazy: start-up time
+
+        try:
+            check_baseline(args.baseline)
+        except ValueError as exc:
+            raise CLIError(str(exc)) from None
+
+
+def cmd_bench(args, plan=None) -> int:
     if args.startup:
         from furuta.studies.startup import run_startup  # lazy: start-up time
 
         res = run_startup(cold=not args.warm_only, reproduce=args.cold_reproduce,
-                          repeat=2 if args.quick else 3, progress=not args.json)
+                          repeat=2 if args.quick else 3, progress=not args.json,
+                          baseline=args.baseline)
         if args.json:
             print(json.dumps(res))
         return 0

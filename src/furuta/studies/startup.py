@@ -3,6 +3,11 @@ included (issue 11).  Each figure is the wall time of a fresh ``furuta`` process
 would run it; the "first" figures run on an empty compiled-code cache (a temporary
 ``XDG_CACHE_HOME``), so they include every compilation the command needs.
 
+With ``baseline=DIR`` every figure is also measured for the source tree ``DIR`` (for example a
+``git worktree`` of an older commit: its ``src`` goes first on ``PYTHONPATH``), alternating
+with this installation, so that "before" and "after" come from the same run on the same
+machine.
+
 Never a timed test: the figures depend on the machine and its load; compare figures taken in
 the same run on the same machine.
 """
@@ -23,6 +28,18 @@ FIRST_SWEEP = ["sweep", "--param", "kappa=-3:-0.5:20", "--t-final", "1", "--quie
 BIG_SWEEP = ["sweep", "--param", "kappa=-3:-0.5:2000", "--t-final", "10", "--quiet", "--json"]
 REPRODUCE = ["reproduce"]
 
+#: the figures, in the order of issue 11's table, with its targets [s] (None: no target)
+FIGURES = {
+    "version_s": ("furuta --version", None),
+    "first_simulate_s": ("first furuta simulate (empty cache)", 10.0),
+    "simulate_s": ("later furuta simulate --alpha0 0.1 --json", 0.6),
+    "import_cli_s": ("import furuta.cli", None),
+    "first_sweep_after_simulate_s": ("first furuta sweep (20 runs x 1 s, after a simulate)",
+                                     15.0),
+    "sweep_2000x10s_s": ("later furuta sweep, 2000 runs x 10 s", 1.5),
+    "first_reproduce_s": ("first furuta reproduce (empty cache)", 45.0),
+}
+
 
 def _furuta() -> list[str]:
     """The ``furuta`` console script of this interpreter's environment (``python -m furuta``
@@ -42,46 +59,77 @@ def _timed(cmd: list[str], env: dict, cwd: str) -> float:
     return dt
 
 
+def check_baseline(path: str) -> Path:
+    """The source tree ``path`` as a baseline (it must hold ``src/furuta``), or ValueError."""
+    root = Path(path).expanduser().resolve()
+    if not (root / "src" / "furuta" / "__init__.py").is_file():
+        raise ValueError(f"--baseline {path}: not a furuta source tree (no src/furuta/__init__.py)")
+    return root
+
+
 def run_startup(*, cold: bool = True, reproduce: bool = False, repeat: int = 3,
-                progress: bool = True) -> dict:
+                progress: bool = True, baseline: str | None = None) -> dict:
     """Measure the figures of issue 11 and return them (seconds).
 
     ``cold`` also measures the first ``simulate`` and the first ``sweep`` on an empty cache;
     ``reproduce`` the first ``furuta reproduce`` on an empty cache (minutes).  The warm
-    figures are the best of ``repeat`` runs after one unmeasured warm-up run.
+    figures are the best of ``repeat`` runs after one unmeasured warm-up run.  With
+    ``baseline`` (a source tree) the result has a ``"baseline"`` entry with the same figures
+    for it, measured alternately with this installation.
     """
     from furuta.studies.bench import machine  # lazy: start-up of `furuta bench` itself
 
     say = print if progress else (lambda *a, **k: None)
     base = _furuta()
-    env = dict(os.environ)
-    out: dict = {"machine": machine()}
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    builds = {"this": dict(env)}
+    if baseline is not None:
+        root = check_baseline(baseline)
+        builds["baseline"] = {**env, "PYTHONPATH": os.pathsep.join(
+            [str(root / "src")] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))}
+    res: dict[str, dict] = {b: {} for b in builds}
     with tempfile.TemporaryDirectory(prefix="furuta-startup-") as tmp:
-        def run(key: str, args: list[str], environ: dict, n: int = repeat) -> None:
-            times = []
-            for i in range(n):
-                args_i = [a.replace("{out}", str(Path(tmp) / f"{key}-{i}")) for a in args]
-                times.append(_timed(base + args_i, environ, tmp))
-            out[key] = round(min(times), 3)
-            say(f"{key:34s} {out[key]:8.2f} s")
+        def run(key: str, args: list[str], n: int = repeat, cold_cache: bool = False) -> None:
+            for b, benv in builds.items():
+                if cold_cache:
+                    benv = {k: v for k, v in benv.items() if k != "NUMBA_CACHE_DIR"}
+                    benv["XDG_CACHE_HOME"] = str(Path(tmp) / f"cache-{b}")
+                times = []
+                for i in range(n):
+                    args_i = [a.replace("{out}", str(Path(tmp) / f"{b}-{key}-{i}"))
+                              for a in args]
+                    times.append(_timed(base + args_i, benv, tmp))
+                res[b][key] = round(min(times), 3)
+            say(_row(key, res))
 
+        say(f"{'figure':56s} " + ("  before   " if baseline else "") + "    now   target")
         if cold:
-            cache = Path(tmp) / "cache"
-            cold_env = {k: v for k, v in env.items() if k != "NUMBA_CACHE_DIR"}
-            cold_env["XDG_CACHE_HOME"] = str(cache)
-            say("on an empty compiled-code cache (includes every compilation):")
-            run("first_simulate_s", SIMULATE, cold_env, 1)
-            run("first_sweep_after_simulate_s", FIRST_SWEEP + ["--out", "{out}"], cold_env, 1)
+            run("first_simulate_s", SIMULATE, 1, cold_cache=True)
+            run("first_sweep_after_simulate_s", FIRST_SWEEP + ["--out", "{out}"], 1,
+                cold_cache=True)
             if reproduce:
-                shutil.rmtree(cache, ignore_errors=True)
-                run("first_reproduce_s", REPRODUCE + ["--out", "{out}"], cold_env, 1)
-        say(f"warm (best of {repeat}, after one warm-up run):")
-        run("version_s", ["--version"], env)
-        out["import_cli_s"] = round(min(_timed([sys.executable, "-c", "import furuta.cli"],
-                                               env, tmp) for _ in range(repeat)), 3)
-        say(f"{'import_cli_s':34s} {out['import_cli_s']:8.2f} s")
-        _timed(base + SIMULATE, env, tmp)
-        run("simulate_s", SIMULATE, env)
-        _timed(base + FIRST_SWEEP + ["--out", str(Path(tmp) / "warm-up")], env, tmp)
-        run("sweep_2000x10s_s", BIG_SWEEP + ["--out", "{out}"], env)
+                for b in builds:
+                    shutil.rmtree(Path(tmp) / f"cache-{b}", ignore_errors=True)
+                run("first_reproduce_s", REPRODUCE + ["--out", "{out}"], 1, cold_cache=True)
+        run("version_s", ["--version"])
+        for b, benv in builds.items():
+            res[b]["import_cli_s"] = round(min(
+                _timed([sys.executable, "-c", "import furuta.cli"], benv, tmp)
+                for _ in range(repeat)), 3)
+            _timed(base + SIMULATE, benv, tmp)  # warm-up: fills this build's cache
+            _timed(base + FIRST_SWEEP + ["--out", str(Path(tmp) / f"warm-up-{b}")], benv, tmp)
+        say(_row("import_cli_s", res))
+        run("simulate_s", SIMULATE)
+        run("sweep_2000x10s_s", BIG_SWEEP + ["--out", "{out}"])
+    out: dict = {"machine": machine(), **res["this"]}
+    if baseline is not None:
+        out["baseline"] = {"path": str(check_baseline(baseline)), **res["baseline"]}
+    out["targets"] = {k: t for k, (_, t) in FIGURES.items() if t is not None}
     return out
+
+
+def _row(key: str, res: dict) -> str:
+    label, target = FIGURES[key]
+    cells = [f"{res[b][key]:7.2f} s" for b in ("baseline", "this") if b in res]
+    tgt = f"<= {target:g} s" if target is not None else ""
+    return f"{label:56s} {'  '.join(cells)}  {tgt}"

@@ -21,12 +21,15 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from furuta.sim.batch import kernel_ready_s
 from furuta.sim.threads import num_threads
 from furuta.studies.sweep.definition import SweepDefinition
 from furuta.studies.sweep.prepare import compute_chunk
 
 CONNECT_TIMEOUT_S = 5.0
 WORKER_WAIT_S = 60.0
+#: a bound on the workers' first compilation of the batch kernel (about 10-20 s on 2 cores)
+KERNEL_READY_TIMEOUT_S = 600.0
 #: a sweep stops with an error when the scheduler has had no worker (or could not be asked)
 #: for this long while chunks were pending
 WORKER_LOST_S = 60.0
@@ -53,6 +56,10 @@ class LocalBackend:
     def tasks(self) -> int:
         """How many tasks are worth running at once (the batch kernel uses every core)."""
         return 1
+
+    def kernel_ready(self) -> dict[str, float]:
+        """Seconds this process spent compiling (or loading) the batch kernel, once."""
+        return {"this machine": round(kernel_ready_s(), 3)}
 
     def speed_factor(self) -> float:
         return 1.0
@@ -127,6 +134,18 @@ class DaskBackend:
     def tasks(self) -> int:
         """How many tasks are worth running at once: one per worker thread."""
         return max(1, self.threads())
+
+    def kernel_ready(self) -> dict[str, float]:
+        """Seconds each worker process spent compiling (or loading) the batch kernel: asked of
+        every worker once, before the chunks, so that a worker compiles once per process and
+        the summary reports what it cost (a worker that joins later compiles on its first
+        chunk, once too)."""
+        try:
+            ready = self.client.run(kernel_ready_s, callback_timeout=KERNEL_READY_TIMEOUT_S)
+        except Exception as exc:  # the cluster's own error, whatever its type
+            raise BackendError(f"the workers could not get the batch kernel ready: {exc}"
+                               ) from None
+        return {str(addr): round(float(s), 3) for addr, s in sorted(ready.items())}
 
     def run(self, defn_json: str, chunks: list[int]) -> Iterator[tuple[int, np.ndarray]]:
         """Submit every chunk, then yield them as they finish.  While it waits, the client

@@ -103,6 +103,7 @@ def run_sweep(out: str, defn: SweepDefinition, backend, *, progress: bool = True
     total = defn.n_chunks
     bar = Progress(total, total - len(todo), enabled=progress)
     bar.update(total - len(todo), final=not todo)
+    ready = backend.kernel_ready() if todo else {}
     t0 = time.perf_counter()
     done = total - len(todo)
     for k, met in backend.run(defn.to_json(), todo):
@@ -112,6 +113,6 @@ def run_sweep(out: str, defn: SweepDefinition, backend, *, progress: bool = True
     elapsed = time.perf_counter() - t0
     timing = {"computed_chunks": len(todo), "elapsed_s": elapsed,
               "steps_per_s": total_steps(defn, todo) / elapsed if todo and elapsed > 0 else None,
-              "backend": backend.describe()}
+              "backend": backend.describe(), "kernel_ready_s": ready}
     return assemble(out, defn, timing)
 
