@@ -221,4 +221,4 @@ def prepared(defn: SweepDefinition) -> Prepared:
     return Prepared(defn)
 
 
-_KERNEL_LOCK = threading.Lock()  # one batch at a time per process (numba threading layers)
+_KERNEL_LOCK = threading.Lock()  # one batch at a time per process (each uses every core)
