@@ -5,21 +5,25 @@ supervisor, the registry of named controllers, and the general TECS controller o
 Depends on :mod:`furuta.plant` only.
 """
 
-from furuta.control.astrom import AstromFuruta
-from furuta.control.constant import Constant
-from furuta.control.feedback_linearization import (
+from furuta import _configure_cache
+
+_configure_cache()  # numba's cache folder, before any compiled function is defined
+
+from furuta.control.astrom import AstromFuruta  # noqa: E402
+from furuta.control.constant import Constant  # noqa: E402
+from furuta.control.feedback_linearization import (  # noqa: E402
     controller_model,
     fl_dp_params,
     fl_voltage,
     fl_voltage_for_accel,
 )
-from furuta.control.gains import ControllerError, GainInfo, gain, gains_of
-from furuta.control.law import SwingLaw
-from furuta.control.laws import SWING_LAWS
-from furuta.control.lqr import DEFAULT_Q, DEFAULT_R, LQR
-from furuta.control.quanser import QuanserEnergy
-from furuta.control.registry import CONTROLLERS, DEFAULT_GAINS, GAINS, build_controller
-from furuta.control.supervisor import (
+from furuta.control.gains import ControllerError, GainInfo, gain, gains_of  # noqa: E402
+from furuta.control.law import SwingLaw  # noqa: E402
+from furuta.control.laws import SWING_LAWS  # noqa: E402
+from furuta.control.lqr import DEFAULT_Q, DEFAULT_R, LQR  # noqa: E402
+from furuta.control.quanser import QuanserEnergy  # noqa: E402
+from furuta.control.registry import CONTROLLERS, DEFAULT_GAINS, GAINS, build_controller  # noqa: E402
+from furuta.control.supervisor import (  # noqa: E402
     CTRL,
     MODE_BALANCE,
     MODE_KICK,
@@ -31,8 +35,8 @@ from furuta.control.supervisor import (
     control_step,
     supervise,
 )
-from furuta.control.tecs import TECS
-from furuta.control.tecs_energy import TECSEnergy
+from furuta.control.tecs import TECS  # noqa: E402
+from furuta.control.tecs_energy import TECSEnergy  # noqa: E402
 
 __all__ = [
     "AstromFuruta", "Constant", "QuanserEnergy", "TECS", "TECSEnergy", "LQR", "Supervisor",

@@ -17,12 +17,16 @@ The adapter to stable-baselines3 (an optional dependency, ``pip install furuta[r
 
 from __future__ import annotations
 
-import gymnasium as gym
+from furuta import _configure_cache
 
-from furuta.envs.config import REWARDS, EnvOptionError
-from furuta.envs.core import BalanceEnv, FurutaEnv, SwingUpEnv
-from furuta.envs.hardware import SwingUpHardwareEnv
-from furuta.envs.vector import BalanceVectorEnv, FurutaVectorEnv, SwingUpVectorEnv
+_configure_cache()  # numba's cache folder, before any compiled function is defined
+
+import gymnasium as gym  # noqa: E402
+
+from furuta.envs.config import REWARDS, EnvOptionError  # noqa: E402
+from furuta.envs.core import BalanceEnv, FurutaEnv, SwingUpEnv  # noqa: E402
+from furuta.envs.hardware import SwingUpHardwareEnv  # noqa: E402
+from furuta.envs.vector import BalanceVectorEnv, FurutaVectorEnv, SwingUpVectorEnv  # noqa: E402
 
 #: the registered environments: id -> (entry point, vector entry point)
 ENVIRONMENTS = {

@@ -6,12 +6,16 @@ the command line (``furuta run``, ``furuta hw``) sits on top.  Quanser's ``quans
 is imported only when a real QUBE is opened.
 """
 
-from furuta.hardware.clock import FakeClock, WallClock
-from furuta.hardware.device import RAD_PER_COUNT, HardwareError, HILFault, Qube
-from furuta.hardware.hil import BOARDS, QubeHIL
-from furuta.hardware.log import COLUMNS, STOP_REASONS, RunLog, read_csv
-from furuta.hardware.loop import ControllerPolicy, Limits, Session, SignalPolicy
-from furuta.hardware.virtual import VirtualQube, host_sensors
+from furuta import _configure_cache
+
+_configure_cache()  # numba's cache folder, before any compiled function is defined
+
+from furuta.hardware.clock import FakeClock, WallClock  # noqa: E402
+from furuta.hardware.device import RAD_PER_COUNT, HardwareError, HILFault, Qube  # noqa: E402
+from furuta.hardware.hil import BOARDS, QubeHIL  # noqa: E402
+from furuta.hardware.log import COLUMNS, STOP_REASONS, RunLog, read_csv  # noqa: E402
+from furuta.hardware.loop import ControllerPolicy, Limits, Session, SignalPolicy  # noqa: E402
+from furuta.hardware.virtual import VirtualQube, host_sensors  # noqa: E402
 
 #: the ``--hardware`` choices
 HARDWARE = ("virtual", *BOARDS)

@@ -4,7 +4,11 @@ The lowest layer: it imports nothing else from the package (but :mod:`furuta.lay
 :mod:`furuta._jit`).
 """
 
-from furuta.plant.dynamics import (
+from furuta import _configure_cache
+
+_configure_cache()  # numba's cache folder, before any compiled function is defined
+
+from furuta.plant.dynamics import (  # noqa: E402
     KM,
     N_PLANT,
     PIO2_1,
@@ -27,9 +31,9 @@ from furuta.plant.dynamics import (
     sincos,
     wrap,
 )
-from furuta.plant.energy import kinetic_energy, pendulum_energy, potential_energy, total_energy
-from furuta.plant.linearize import derivative, linearize
-from furuta.plant.params import FIELDS, PRESETS, ParameterError, Params, get_preset
+from furuta.plant.energy import kinetic_energy, pendulum_energy, potential_energy, total_energy  # noqa: E402
+from furuta.plant.linearize import derivative, linearize  # noqa: E402
+from furuta.plant.params import FIELDS, PRESETS, ParameterError, Params, get_preset  # noqa: E402
 
 __all__ = [
     "KM", "PIO2_1", "PIO2_2", "PIO2_3", "TAU_CP", "TAU_CR", "TWO_OVER_PI", "amplifier",
