@@ -16,27 +16,63 @@ import os
 import sys
 import warnings
 
-from furuta import __version__
-from furuta.cli.checks import check_repeats, track_options
-from furuta.cli.common import EXIT_USAGE, CLIError, _Parser
+from furuta.cli.parsing import (
+    EXIT_USAGE,
+    CLIError,
+    _LazyVersion,
+    _Parser,
+    check_repeats,
+    track_options,
+)
 
 #: exit code of an unexpected exception (a bug: FURUTA_DEBUG=1 shows its traceback)
 EXIT_INTERNAL = 70
 
-#: the subcommands, in the order ``furuta --help`` lists them (module furuta.cli.NAME each)
-COMMANDS = ("simulate", "presets", "lqr", "bench", "reproduce", "sweep", "robustness", "run",
-            "hw", "identify", "optimal", "tune", "lab")
+#: the subcommands, in the order ``furuta --help`` lists them (module furuta.cli.NAME each), with
+#: the one-line help that their ``register`` gives (tests/test_cli_startup.py checks they agree):
+#: ``furuta --help`` lists them without importing any of them, and ``furuta NAME ...`` imports
+#: only module NAME
+COMMANDS = {
+    "simulate": "simulate one closed-loop run",
+    "presets": "list the parameter presets with their values",
+    "lqr": "design the balance LQR and print K and the eigenvalues",
+    "bench": "measure simulation speed",
+    "reproduce": "reproduce the paper's figures, claims and comparison",
+    "sweep": "grid / random studies over gains, initial states and plant parameters",
+    "robustness": "success rate of every controller over the uncertainty set",
+    "run": "run a controller in real time on a QUBE (or the virtual one)",
+    "hw": "check a QUBE's signs, record identification data",
+    "identify": "fit plant parameters to recorded runs (multi-step prediction error)",
+    "optimal": "the time-optimal swing-up (CasADi + IPOPT): the bound for every controller",
+    "tune": "tune a controller's gains for success over the uncertainty set (CMA-ES)",
+    "lab": "a browser page: tune the controllers live, watch the pendulum, drive the QUBE",
+}
 
 
-def build_parser() -> _Parser:
+def build_parser(commands=COMMANDS) -> _Parser:
+    """The parser of ``furuta``.  The subcommands named in ``commands`` (default: all) get
+    their full parser from their module; the others only their name and one-line help, which
+    is all that ``furuta --help`` and the choice of a subcommand need."""
     parser = _Parser(prog="furuta", description="Furuta pendulum (QUBE-Servo) simulation, "
                      "TECS and energy swing-up, LQR balance.")
-    parser.add_argument("--version", action="version", version=f"furuta {__version__}")
+    parser.add_argument("--version", action=_LazyVersion)
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-    for name in COMMANDS:
-        importlib.import_module(f"furuta.cli.{name}").register(sub)
+    for name, summary in COMMANDS.items():
+        if name in commands:
+            importlib.import_module(f"furuta.cli.{name}").register(sub)
+        else:
+            sub.add_parser(name, help=summary, add_help=False)
     track_options(parser)
     return parser
+
+
+def named_command(argv: list[str]) -> tuple[str, ...]:
+    """The subcommand that ``argv`` names (its first argument that is not an option; ``furuta``
+    itself takes no option with a value), as a tuple of zero or one name."""
+    for arg in argv:
+        if not arg.startswith("-"):
+            return (arg,) if arg in COMMANDS else ()
+    return ()
 
 
 _QUIET = (DeprecationWarning, PendingDeprecationWarning, ImportWarning)
@@ -65,7 +101,8 @@ def _shared_parser() -> _Parser:
 
 
 def _main(argv: list[str] | None, *, work: bool, parser: _Parser | None = None) -> int:
-    parser = parser or build_parser()
+    if parser is None:
+        parser = build_parser(named_command(sys.argv[1:] if argv is None else argv))
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning

@@ -16,10 +16,14 @@ Nothing here computes a run or writes a file.
 
 from __future__ import annotations
 
-import argparse
 import math
 
-from furuta.cli.common import GIVEN, CLIError, given
+from furuta.cli.common import CLIError, given
+from furuta.cli.parsing import (  # noqa: F401  (re-exported: the subcommands import them here)
+    check_repeats,
+    option_used,
+    track_options,
+)
 from furuta.constants import ARM_LIMIT_DEG
 from furuta.control.registry import CONTROLLERS, GAINS, effective_gains, reads_model
 from furuta.sim.metrics import check_initial_state
@@ -41,68 +45,6 @@ ENGINE_SAMPLE_COST = {"compiled": 0, "python": 64, "scipy": 3000}
 SAMPLE_BYTES = 56
 #: the most samples of a real-time run: its log is kept in memory (about 300 bytes a sample)
 REALTIME_MAX_SAMPLES = 10**7
-
-# ---- which options were given -----------------------------------------------------------------
-def _record(self, parser, namespace, values, option_string=None):
-    uses = getattr(namespace, GIVEN, None)
-    if uses is None:
-        uses = {}
-        setattr(namespace, GIVEN, uses)
-    uses.setdefault(self.dest, []).append((option_string, values, self._furuta_repeatable))
-    self._furuta_call(parser, namespace, values, option_string)
-
-
-_TRACKED: dict[type, type] = {}
-
-
-def _tracked(cls: type) -> type:
-    if cls not in _TRACKED:
-        repeatable = issubclass(cls, argparse._AppendAction | argparse._StoreConstAction
-                                | argparse._CountAction)
-        _TRACKED[cls] = type(cls.__name__, (cls,), {
-            "__call__": _record, "_furuta_call": cls.__call__,
-            "_furuta_repeatable": repeatable})
-    return _TRACKED[cls]
-
-
-def track_options(parser: argparse.ArgumentParser) -> None:
-    """Make every option of ``parser`` and of its subcommands record its uses on the
-    namespace (read them with :func:`given`, :func:`option_used`)."""
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for sub in dict.fromkeys(action.choices.values()):
-                track_options(sub)
-        elif action.option_strings and not isinstance(
-                action, argparse._HelpAction | argparse._VersionAction):
-            if type(action) not in _TRACKED.values():
-                action.__class__ = _tracked(type(action))
-
-
-def option_used(args, dest: str, default: str = "") -> str:
-    """The option string the command line used for ``dest`` (``default`` if not given)."""
-    uses = getattr(args, GIVEN, {}).get(dest)
-    return uses[0][0] if uses else default
-
-
-def _show(values) -> str:
-    if isinstance(values, list):
-        return " ".join(_show(v) for v in values)
-    return f"{values:g}" if isinstance(values, float) else str(values)
-
-
-def check_repeats(args) -> None:
-    """An option that takes one value, given twice with different values, is an error (the
-    same value twice is harmless; repeatable options such as ``--set`` are checked by the
-    commands, per name)."""
-    for uses in getattr(args, GIVEN, {}).values():
-        if uses[0][2]:
-            continue
-        first = uses[0]
-        for other in uses[1:]:
-            if other[1] != first[1]:
-                raise CLIError(f"{first[0]} is given twice ({_show(first[1])} and "
-                               f"{_show(other[1])}): give it once")
-
 
 # ---- the controller's options -----------------------------------------------------------------
 def no_effect(flag: str, name: str, args=None) -> CLIError:

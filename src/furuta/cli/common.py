@@ -8,9 +8,21 @@ import argparse
 import contextlib
 import math
 import os
-import re
 import tempfile
 
+from furuta.cli.parsing import (  # noqa: F401  (re-exported: the subcommands import them here)
+    EXIT_USAGE,
+    GIVEN,
+    SEED_MAX,
+    CLIError,
+    _assignment,
+    _count,
+    _number,
+    _Parser,
+    _positive,
+    _seed,
+    given,
+)
 from furuta.constants import ARM_LIMIT_DEG, DEFAULT_RATE
 from furuta.control.feedback_linearization import controller_model, fl_dp_params
 from furuta.control.gains import ControllerError
@@ -19,81 +31,6 @@ from furuta.plant.dynamics import PLANTS, UnknownPlantError, check_plant, plant_
 from furuta.plant.params import FILE_PREFIX, ParameterError, get_preset, load_preset_file
 from furuta.sim.fidelity import FIDELITY, fidelity_rate, preset_with_fidelity
 from furuta.studies.tune.gainset import NAMED as NAMED_GAIN_SETS
-
-EXIT_USAGE = 2
-#: seeds are 64-bit: a larger one would alias a smaller one
-SEED_MAX = 2**64 - 1
-
-
-class CLIError(Exception):
-    """A user error: printed as one line, exit code 2."""
-
-
-#: where the parser records the options the command line gave (:mod:`furuta.cli.checks`)
-GIVEN = "_furuta_given"
-
-
-def given(args, dest: str) -> bool:
-    """Whether the command line gave the option whose destination is ``dest``."""
-    return dest in getattr(args, GIVEN, {})
-
-
-#: what argparse takes for a negative number (a value, not an option): also ``-1e-3``, ``-inf``
-_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$",
-                              re.IGNORECASE)
-
-
-class _Parser(argparse.ArgumentParser):
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._negative_number_matcher = _NEGATIVE_NUMBER  # argparse's own knows no exponent
-
-    def error(self, message: str):  # one line, no usage dump
-        raise CLIError(f"{self.prog}: {message}")
-
-
-def _number(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
-    return v
-
-
-def _positive(text: str) -> float:
-    v = _number(text)
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
-    return v
-
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if not 0 <= v <= SEED_MAX:
-        raise argparse.ArgumentTypeError(f"must be in [0, 2**64 - 1]: {text!r}")
-    return v
-
-
-def _assignment(text: str) -> tuple[str, float]:
-    name, eq, value = text.partition("=")
-    if not eq or not name:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
-    return name.strip(), _number(value)
 
 
 def probe_folder(d: str) -> str | None:

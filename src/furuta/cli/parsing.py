@@ -1,0 +1,164 @@
+"""The light part of the command line: the one-line error, the parser, the number types and
+the record of which options were given.  It imports nothing of numpy or numba, so that
+``furuta --version``, ``furuta --help`` and a parsing error answer at once; the subcommands
+import these names from :mod:`furuta.cli.common` and :mod:`furuta.cli.checks`, which re-export
+them."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+
+EXIT_USAGE = 2
+#: seeds are 64-bit: a larger one would alias a smaller one
+SEED_MAX = 2**64 - 1
+
+
+class CLIError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+#: where the parser records the options the command line gave (:mod:`furuta.cli.checks`)
+GIVEN = "_furuta_given"
+
+
+def given(args, dest: str) -> bool:
+    """Whether the command line gave the option whose destination is ``dest``."""
+    return dest in getattr(args, GIVEN, {})
+
+
+#: what argparse takes for a negative number (a value, not an option): also ``-1e-3``, ``-inf``
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$",
+                              re.IGNORECASE)
+
+
+class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER  # argparse's own knows no exponent
+
+    def error(self, message: str):  # one line, no usage dump
+        raise CLIError(f"{self.prog}: {message}")
+
+
+def _number(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return v
+
+
+def _positive(text: str) -> float:
+    v = _number(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
+    return v
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not 0 <= v <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2**64 - 1]: {text!r}")
+    return v
+
+
+def _assignment(text: str) -> tuple[str, float]:
+    name, eq, value = text.partition("=")
+    if not eq or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    return name.strip(), _number(value)
+
+
+# ---- which options were given -----------------------------------------------------------------
+def _record(self, parser, namespace, values, option_string=None):
+    uses = getattr(namespace, GIVEN, None)
+    if uses is None:
+        uses = {}
+        setattr(namespace, GIVEN, uses)
+    uses.setdefault(self.dest, []).append((option_string, values, self._furuta_repeatable))
+    self._furuta_call(parser, namespace, values, option_string)
+
+
+_TRACKED: dict[type, type] = {}
+
+
+def _tracked(cls: type) -> type:
+    if cls not in _TRACKED:
+        repeatable = issubclass(cls, argparse._AppendAction | argparse._StoreConstAction
+                                | argparse._CountAction)
+        _TRACKED[cls] = type(cls.__name__, (cls,), {
+            "__call__": _record, "_furuta_call": cls.__call__,
+            "_furuta_repeatable": repeatable})
+    return _TRACKED[cls]
+
+
+def track_options(parser: argparse.ArgumentParser) -> None:
+    """Make every option of ``parser`` and of its subcommands record its uses on the
+    namespace (read them with :func:`given`, :func:`option_used`)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                track_options(sub)
+        elif action.option_strings and not isinstance(
+                action, argparse._HelpAction | argparse._VersionAction):
+            if type(action) not in _TRACKED.values():
+                action.__class__ = _tracked(type(action))
+
+
+def option_used(args, dest: str, default: str = "") -> str:
+    """The option string the command line used for ``dest`` (``default`` if not given)."""
+    uses = getattr(args, GIVEN, {}).get(dest)
+    return uses[0][0] if uses else default
+
+
+def _show(values) -> str:
+    if isinstance(values, list):
+        return " ".join(_show(v) for v in values)
+    return f"{values:g}" if isinstance(values, float) else str(values)
+
+
+def check_repeats(args) -> None:
+    """An option that takes one value, given twice with different values, is an error (the
+    same value twice is harmless; repeatable options such as ``--set`` are checked by the
+    commands, per name)."""
+    for uses in getattr(args, GIVEN, {}).values():
+        if uses[0][2]:
+            continue
+        first = uses[0]
+        for other in uses[1:]:
+            if other[1] != first[1]:
+                raise CLIError(f"{first[0]} is given twice ({_show(first[1])} and "
+                               f"{_show(other[1])}): give it once")
+
+
+class _LazyVersion(argparse.Action):
+    """``--version``: the installed package's version, looked up only when asked for
+    (:mod:`importlib.metadata` alone takes tens of milliseconds to import)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="show program's version number and exit"):
+        super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0,
+                         help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        import furuta  # lazy: the version only for --version
+
+        parser._print_message(f"{parser.prog} {furuta.__version__}\n")
+        parser.exit()
