@@ -28,43 +28,19 @@ All runs (every controller, sample and plant structure) are one compiled, parall
 controller and both plants.  :func:`run_ofat` runs the one-factor-at-a-time failure analysis.
 """
 
-from furuta.studies.robustness.controllers import (
-    ROBUST_TECS,
-    TECS_ENERGY,
-    StudyController,
-    robust_tecs,
-    study_controllers,
-    tecs_energy,
-)
-from furuta.studies.robustness.report import markdown_table, ofat_table, plot_study, write_outputs
-from furuta.studies.robustness.study import (
-    Factor,
-    StudyResult,
-    failure_modes,
-    ofat_factors,
-    run_controller,
-    run_grid,
-    run_ofat,
-    run_study,
-    success_mask,
-    summarize,
-    wilson_interval,
-)
-from furuta.studies.robustness.uncertainty import (
-    ALPHA0_MAX,
-    ARM_LIMIT,
-    HOLD,
-    LOG_UNIFORM,
-    NOMINAL_PRESET,
-    RATES,
-    REL_SPREAD,
-    SCALED,
-    T_FINAL,
-    UNIFORM,
-    UncertaintySet,
-    sample_uncertainty,
-    uncertainty_description,
-)
+from furuta import _lazy
+
+#: the package's names, loaded on first use: module -> names
+__getattr__, __dir__ = _lazy(__name__, {
+    "controllers": ("ROBUST_TECS", "TECS_ENERGY", "StudyController", "robust_tecs",
+                    "study_controllers", "tecs_energy"),
+    "report": ("markdown_table", "ofat_table", "plot_study", "write_outputs"),
+    "study": ("Factor", "StudyResult", "failure_modes", "ofat_factors", "run_controller",
+              "run_grid", "run_ofat", "run_study", "success_mask", "summarize", "wilson_interval"),
+    "uncertainty": ("ALPHA0_MAX", "ARM_LIMIT", "HOLD", "LOG_UNIFORM", "NOMINAL_PRESET", "RATES",
+                    "REL_SPREAD", "SCALED", "T_FINAL", "UNIFORM", "UncertaintySet",
+                    "sample_uncertainty", "uncertainty_description"),
+})
 
 __all__ = [
     "ALPHA0_MAX", "ARM_LIMIT", "HOLD", "LOG_UNIFORM", "NOMINAL_PRESET", "RATES", "REL_SPREAD",

@@ -43,20 +43,18 @@ The modules, in the order of their dependencies:
 The command line is :mod:`furuta.cli.sweep`.
 """
 
-from furuta.studies.sweep.backends import BackendError, DaskBackend, LocalBackend
-from furuta.studies.sweep.definition import (
-    GridDim,
-    SampleDim,
-    SweepDefinition,
-    SweepError,
-    kind_of,
-    parse_grid,
-    parse_sample,
-)
-from furuta.studies.sweep.prepare import compute_chunk, prepared
-from furuta.studies.sweep.run import run_sweep
-from furuta.studies.sweep.table import SweepResult, assemble
-from furuta.studies.sweep.validate import make_definition
+from furuta import _lazy
+
+#: the package's names, loaded on first use: module -> names
+__getattr__, __dir__ = _lazy(__name__, {
+    "backends": ("BackendError", "DaskBackend", "LocalBackend"),
+    "definition": ("GridDim", "SampleDim", "SweepDefinition", "SweepError", "kind_of",
+                   "parse_grid", "parse_sample"),
+    "prepare": ("compute_chunk", "prepared"),
+    "run": ("run_sweep",),
+    "table": ("SweepResult", "assemble"),
+    "validate": ("make_definition",),
+})
 
 __all__ = [
     "BackendError", "DaskBackend", "GridDim", "LocalBackend", "SampleDim", "SweepDefinition",

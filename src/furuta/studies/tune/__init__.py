@@ -18,12 +18,17 @@ The modules, in the order of their dependencies:
 * :mod:`~furuta.studies.tune.run`: :func:`run_tune`.
 """
 
-from furuta.studies.tune.gainset import NAMED, GainSet, GainSetError, load_gain_set
-from furuta.studies.tune.objective import OBJECTIVES, Score, score
-from furuta.studies.tune.optimizer import Generation, cma_search, default_popsize
-from furuta.studies.tune.problem import Evaluator, TuneDefinition
-from furuta.studies.tune.run import TuneResult, run_tune
-from furuta.studies.tune.space import SEARCH_RANGES, Dim, TuneError, search_space
+from furuta import _lazy
+
+#: the package's names, loaded on first use: module -> names
+__getattr__, __dir__ = _lazy(__name__, {
+    "gainset": ("NAMED", "GainSet", "GainSetError", "load_gain_set"),
+    "objective": ("OBJECTIVES", "Score", "score"),
+    "optimizer": ("Generation", "cma_search", "default_popsize"),
+    "problem": ("Evaluator", "TuneDefinition"),
+    "run": ("TuneResult", "run_tune"),
+    "space": ("SEARCH_RANGES", "Dim", "TuneError", "search_space"),
+})
 
 __all__ = [
     "NAMED", "OBJECTIVES", "SEARCH_RANGES", "Dim", "Evaluator", "GainSet", "GainSetError",
