@@ -15,6 +15,7 @@ share (``--af-k`` and ``--param af_k=...`` for the field ``k`` of
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -98,8 +99,15 @@ def gain(default: float, *, unit: str, doc: str, source: str, key: str | None = 
 
 def gains_of(cls_or_obj) -> tuple[GainInfo, ...]:
     """The gains declared by a law's dataclass, in field order."""
+    return _declared(cls_or_obj if isinstance(cls_or_obj, type) else type(cls_or_obj))
+
+
+@functools.cache
+def _declared(cls: type) -> tuple[GainInfo, ...]:
+    """:func:`gains_of` of a class, read once per class (a sweep builds a controller per run,
+    and each build reads the declarations several times)."""
     out = []
-    for f in dataclasses.fields(cls_or_obj):
+    for f in dataclasses.fields(cls):
         meta = f.metadata.get("gain")
         if meta is not None:
             out.append(GainInfo(field=f.name, **{**meta, "key": meta["key"] or f.name}))

@@ -10,6 +10,7 @@ imported by the functions that need them: the command line imports this module.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 from dataclasses import dataclass, field
@@ -31,30 +32,82 @@ from furuta.studies.sweep.store import (
 )
 from furuta.studies.sweep.summary import summarize
 
+#: a column of the table: its values (``nan`` / ``""`` where missing), which values are missing
+#: (``None``: none), and its Arrow type (``float64``, ``bool``, ``int64``, ``uint64``, ``string``)
+Column = tuple[np.ndarray, np.ndarray | None, str]
+
+
+def _column(values: list, typ: str) -> Column:
+    """A metric column from its per-run values (``None``: missing)."""
+    missing = np.fromiter((v is None for v in values), bool, len(values))
+    fill = {"float64": np.nan, "string": ""}.get(typ, 0)
+    dtype = {"float64": float, "bool": bool, "int64": np.int64, "string": object}[typ]
+    arr = np.array([fill if v is None else v for v in values], dtype=dtype)
+    return arr, (missing if missing.any() else None), typ
+
+
+def chunk_columns(prep: Prepared, k: int, met: np.ndarray) -> dict[str, Column]:
+    """The rows of chunk ``k`` by column: ``run``, ``seed``, the inputs, then every metric."""
+    defn = prep.defn
+    first, stop = defn.chunk_range(k)
+    x0, seeds, rate, inputs, derived = _run_inputs(prep, first, stop)
+    cols: dict[str, Column] = {"run": (np.arange(first, stop, dtype=np.int64), None, "int64"),
+                               "seed": (np.asarray(seeds, np.uint64), None, "uint64")}
+    for name, v in inputs.items():
+        cols[name] = (np.asarray(v, float), None, "float64")
+        if name.startswith(MC_PREFIX):
+            plant = name[len(MC_PREFIX):]
+            cols[plant] = (np.asarray(derived[plant], float), None, "float64")
+    for j, name in enumerate(X0_NAMES):
+        cols.setdefault(name, (np.ascontiguousarray(x0[:, j], float), None, "float64"))
+    cols.setdefault("rate", (np.broadcast_to(np.asarray(rate, float), (stop - first,)).copy(),
+                             None, "float64"))
+    values = metric_column_values(metrics_table(met))
+    for col, _, _, typ in metric_columns():
+        cols[col] = _column(values[col], typ)
+    return cols
+
+
+def _run_inputs(prep: Prepared, first: int, stop: int):
+    """``(x0, seeds, rate, inputs, derived)`` of :meth:`Prepared.arrays` for runs ``first ..
+    stop-1``, without building a controller per run: the table holds no controller rows, and
+    those builds are most of the time :meth:`~Prepared.arrays` takes."""
+    view = copy.copy(prep)
+    view.controller_row = lambda changes: prep.base_ctrl
+    view.sensor_row = lambda changes: prep.sens_row
+    (x0, _, _, _, seeds, rate), inputs, derived = view.arrays(first, stop)
+    return x0, seeds, rate, inputs, derived
+
+
+def arrow_table(cols: dict[str, Column]):
+    """The columns as a ``pyarrow.Table``, built from the numpy buffers: ``pyarrow.array`` and
+    ``to_numpy`` import pandas (half a second) to look for pandas types, which the table never
+    holds."""
+    import pyarrow as pa  # lazy: pyarrow is slow to import and only needed to write the table
+
+    arrays = []
+    for values, missing, typ in cols.values():
+        n = len(values)
+        valid = None if missing is None else pa.py_buffer(np.packbits(~missing,
+                                                                      bitorder="little"))
+        nulls = 0 if missing is None else int(missing.sum())
+        if typ == "string":
+            data = [str(v).encode() for v in values]
+            offsets = np.zeros(n + 1, np.int32)
+            np.cumsum([len(b) for b in data], out=offsets[1:])
+            buffers = [valid, pa.py_buffer(offsets), pa.py_buffer(b"".join(data))]
+        elif typ == "bool":
+            buffers = [valid, pa.py_buffer(np.packbits(values.astype(bool), bitorder="little"))]
+        else:
+            buffers = [valid, pa.py_buffer(np.ascontiguousarray(values, typ))]
+        arrays.append(pa.Array.from_buffers({"string": pa.string(), "bool": pa.bool_()}.get(
+            typ) or pa.from_numpy_dtype(np.dtype(typ)), n, buffers, null_count=nulls))
+    return pa.Table.from_arrays(arrays, names=list(cols))
+
 
 def chunk_table(prep: Prepared, k: int, met: np.ndarray):
     """The rows of chunk ``k`` (a ``pyarrow.Table``): inputs, then every metric."""
-    import pyarrow as pa  # lazy: pyarrow is slow to import and only needed to write the table
-
-    defn = prep.defn
-    first, stop = defn.chunk_range(k)
-    (x0, _, _, _, seeds, rate), inputs, derived = prep.arrays(first, stop)
-    cols: dict[str, object] = {"run": pa.array(np.arange(first, stop, dtype=np.int64)),
-                               "seed": pa.array(seeds)}
-    for name, v in inputs.items():
-        cols[name] = pa.array(v, pa.float64())
-        if name.startswith(MC_PREFIX):
-            cols[name[len(MC_PREFIX):]] = pa.array(derived[name[len(MC_PREFIX):]], pa.float64())
-    for j, name in enumerate(X0_NAMES):
-        cols.setdefault(name, pa.array(x0[:, j], pa.float64()))
-    cols.setdefault("rate", pa.array(np.broadcast_to(rate, (stop - first,)), pa.float64()))
-    rows = metrics_table(met)
-    types = {"float64": pa.float64(), "bool": pa.bool_(), "int64": pa.int64(),
-             "string": pa.string()}
-    values = metric_column_values(rows)
-    for col, _, _, typ in metric_columns():
-        cols[col] = pa.array(values[col], types[typ])
-    return pa.table(cols)
+    return arrow_table(chunk_columns(prep, k, met))
 
 
 def assemble(out: str, defn: SweepDefinition, timing: dict | None = None) -> SweepResult:
@@ -76,19 +129,20 @@ def assemble(out: str, defn: SweepDefinition, timing: dict | None = None) -> Swe
             met = load_chunk(out, defn, k)
             if met is None:
                 raise SweepError(f"chunk {k} is missing from {out}")
-            t = chunk_table(prep, k, met)
+            cols = chunk_columns(prep, k, met)
+            t = arrow_table(cols)
             if writer is None:
                 meta = {b"furuta_sweep": defn.to_json().encode(),
                         b"furuta_sweep_hash": h.encode()}
                 writer = pq.ParquetWriter(tmp, t.schema.with_metadata(meta))
             writer.write_table(t.replace_schema_metadata(writer.schema.metadata))
             a, b = defn.chunk_range(k)
-            balanced[a:b] = t.column("balanced").to_numpy(zero_copy_only=False)
-            caught[a:b] = t.column("caught_at").to_numpy(zero_copy_only=False).astype(float)
+            balanced[a:b] = cols["balanced"][0]
+            caught[a:b] = cols["caught_at"][0]  # nan where missing (never caught)
             for s, arr in samples.items():
-                arr[a:b] = t.column(s).to_numpy()
-            for v, c in zip(*np.unique(t.column("status").to_numpy(zero_copy_only=False),
-                                       return_counts=True), strict=True):
+                arr[a:b] = cols[s][0]
+            for v, c in zip(*np.unique(cols["status"][0].astype(str), return_counts=True),
+                            strict=True):
                 status[str(v)] = status.get(str(v), 0) + int(c)
         writer.close()
         writer = None
