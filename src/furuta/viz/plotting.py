@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import os
+import sys
 
 import numpy as np
 
@@ -17,7 +18,13 @@ def _figure(fig=None, **kw):
         return fig
     import matplotlib  # matplotlib only when a figure is made (slow import)
 
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+    # the backend as chosen so far, read without resolving matplotlib's automatic choice:
+    # get_backend() would import pyplot for that (a third of a second), and a Figure made here
+    # needs no pyplot (savefig picks its own canvas)
+    chosen = dict.get(matplotlib.rcParams, "backend")
+    if not isinstance(chosen, str):  # not chosen yet (pyplot resolves it when imported)
+        chosen = matplotlib.get_backend() if "matplotlib.pyplot" in sys.modules else ""
+    if chosen.lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
         matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure  # after choosing the backend
 
