@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+import sys
 
 EXIT_USAGE = 2
 #: seeds are 64-bit: a larger one would alias a smaller one
@@ -160,5 +161,5 @@ class _LazyVersion(argparse.Action):
     def __call__(self, parser, namespace, values, option_string=None):
         import furuta  # lazy: the version only for --version
 
-        parser._print_message(f"{parser.prog} {furuta.__version__}\n")
+        parser._print_message(f"{parser.prog} {furuta.__version__}\n", sys.stdout)
         parser.exit()

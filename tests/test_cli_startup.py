@@ -1,0 +1,147 @@
+"""A command that computes nothing answers without loading the numerical stack (issue 11):
+``furuta --version``, ``furuta --help`` and a parsing error import neither numpy nor numba;
+``import furuta`` alone imports neither, and its public names load on first use; numba's
+cache folder is still chosen before any compiled function is defined.
+
+Each check counts modules in ``sys.modules`` of a fresh interpreter, never wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from importlib.metadata import version
+
+import pytest
+
+import furuta
+from furuta.cli import COMMANDS, build_parser, named_command
+
+HEAVY = ("numpy", "numba", "scipy", "matplotlib", "pandas", "pyarrow")
+
+_RUN = """
+import json, runpy, sys
+heavy = json.loads(sys.argv[2])
+sys.argv = ["furuta", *json.loads(sys.argv[1])]
+try:
+    runpy.run_module("furuta", run_name="__main__", alter_sys=True)
+    code = 0
+except SystemExit as exc:
+    code = exc.code
+print("\\n" + json.dumps({"code": code, "heavy": [m for m in heavy if m in sys.modules]}))
+"""
+
+
+def furuta_process(*argv: str) -> tuple[int, str, str, list[str]]:
+    """``furuta ARGV`` in a fresh interpreter: exit code, stdout, stderr and the heavy modules
+    it imported."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    proc = subprocess.run([sys.executable, "-c", _RUN, json.dumps(list(argv)), json.dumps(HEAVY)],
+                          capture_output=True, text=True, env=env, timeout=120)
+    out, _, last = proc.stdout.rstrip("\n").rpartition("\n")
+    report = json.loads(last)
+    return report["code"], out, proc.stderr, report["heavy"]
+
+
+@pytest.mark.parametrize("argv", [["--version"], ["--help"], ["simulat", "--alpha0", "1"], []],
+                         ids=["version", "help", "unknown-command", "no-command"])
+def test_commands_that_compute_nothing_import_no_numerical_library(argv):
+    code, out, err, heavy = furuta_process(*argv)
+    assert heavy == []
+    if argv == ["--version"]:
+        assert (code, out.strip()) == (0, f"furuta {version('furuta')}")
+    elif argv == ["--help"]:
+        assert code == 0
+        listed = out.split("positional arguments:")[1]
+        assert all(f"    {name} " in listed for name in COMMANDS)
+    else:  # one line on stderr, exit 2 (an unknown command), or the help and exit 2
+        assert code == 2
+        if argv:
+            assert err.count("\n") == 1 and "invalid choice: 'simulat'" in err
+        else:
+            assert out.startswith("usage: furuta")
+
+
+def test_the_listing_of_furuta_help_is_that_of_the_full_parser(capsys):
+    """The light parser (every subcommand by name and one-line help only) prints the same
+    ``furuta --help`` as the parser with every subcommand built, and each module's own help
+    line is the one in :data:`furuta.cli.COMMANDS`."""
+    full, light = build_parser(), build_parser(())
+    assert light.format_help() == full.format_help()
+    sub = next(a for a in full._actions if a.dest == "command")
+    assert {a.dest: a.help for a in sub._choices_actions} == COMMANDS
+    assert list(sub.choices) == list(COMMANDS)
+
+
+def test_a_named_subcommand_parses_as_with_the_full_parser():
+    argv = ["sweep", "--param", "kappa=-3:-1:5", "--t-final", "2", "--out", "d", "--quiet"]
+    assert named_command(argv) == ("sweep",)
+    assert named_command(["--version"]) == named_command(["nope", "sweep"]) == ()
+    one = vars(build_parser(named_command(argv)).parse_args(argv))
+    full = vars(build_parser().parse_args(argv))
+    assert one.keys() == full.keys()
+    assert {k: v for k, v in one.items() if not callable(v)} == {
+        k: v for k, v in full.items() if not callable(v)}
+
+
+def test_import_furuta_is_light_and_its_names_load_on_first_use():
+    code = """
+import sys
+import furuta
+light = [m for m in ("numpy", "numba") if m in sys.modules]
+from furuta import Params, simulate
+r = simulate(x0=(0.0, 0.1, 0.0, 0.0), t_final=0.05, params=furuta.Params())
+print(light, type(r).__name__, isinstance(Params(), furuta.Params), len(r.t) > 1)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout
+    assert out.split() == ["[]", "Result", "True", "True"]
+
+
+def test_every_public_name_resolves_and_dir_lists_it():
+    assert set(furuta.__all__) <= set(dir(furuta))
+    for name in furuta.__all__:
+        assert getattr(furuta, name) is not None
+    assert furuta.simulate is furuta.sim.simulate and furuta.Params is furuta.plant.Params
+    assert furuta.__version__ == version("furuta")
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        furuta.nope  # noqa: B018
+
+
+@pytest.mark.parametrize("package", ["furuta.studies.sweep", "furuta.studies.tune",
+                                     "furuta.studies.robustness"])
+def test_lazy_study_packages_export_what_they_list(package):
+    mod = __import__(package, fromlist=["_"])
+    assert set(mod.__all__) <= set(dir(mod))
+    for name in mod.__all__:
+        value = getattr(mod, name)
+        assert getattr(value, "__module__", package).startswith(package) or not callable(value)
+    with pytest.raises(AttributeError):
+        mod.nope  # noqa: B018
+
+
+def test_the_compiled_code_of_every_subpackage_is_cached_in_the_source_hash_folder(tmp_path):
+    """Importing a compiled module first, without ``import furuta`` doing it, still points its
+    functions' cache at the source-hash folder (a function defined before that choice would be
+    cached next to its source, stale after an edit of a function it inlines)."""
+    code = """
+import sys
+import furuta.plant.dynamics as dyn
+import furuta.studies.bench as bench
+import furuta.envs.kernel as envk
+import furuta.hardware.log as hwlog
+import numba
+from furuta._jit import source_hash
+want = numba.config.CACHE_DIR
+dispatchers = [v for m in (dyn, bench, envk, hwlog)
+               for v in vars(m).values() if hasattr(v, "_cache") and hasattr(v, "py_func")]
+paths = {d._cache._cache_path.startswith(want) for d in dispatchers}
+print(want.endswith("numba-" + source_hash()), len(dispatchers) > 4, paths)
+"""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=300, check=True).stdout
+    assert out.split() == ["True", "True", "{True}"]
