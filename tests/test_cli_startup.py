@@ -45,8 +45,10 @@ def furuta_process(*argv: str) -> tuple[int, str, str, list[str]]:
     return report["code"], out, proc.stderr, report["heavy"]
 
 
-@pytest.mark.parametrize("argv", [["--version"], ["--help"], ["simulat", "--alpha0", "1"], []],
-                         ids=["version", "help", "unknown-command", "no-command"])
+@pytest.mark.parametrize("argv", [["--version"], ["--help"], ["simulat", "--alpha0", "1"], [],
+                                  ["presets", "--help"], ["bench", "--help"]],
+                         ids=["version", "help", "unknown-command", "no-command", "presets-help",
+                              "bench-help"])
 def test_commands_that_compute_nothing_import_no_numerical_library(argv):
     code, out, err, heavy = furuta_process(*argv)
     assert heavy == []
@@ -56,6 +58,8 @@ def test_commands_that_compute_nothing_import_no_numerical_library(argv):
         assert code == 0
         listed = out.split("positional arguments:")[1]
         assert all(f"    {name} " in listed for name in COMMANDS)
+    elif argv and argv[-1] == "--help":
+        assert code == 0 and out.startswith(f"usage: furuta {argv[0]} ")
     else:  # one line on stderr, exit 2 (an unknown command), or the help and exit 2
         assert code == 2
         if argv:

@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import warnings
 
-from furuta.plant.params import FIELDS, PRESET_SOURCES, PRESETS, field_info, get_preset
-
 
 def register(sub) -> None:
     p = sub.add_parser("presets", help="list the parameter presets with their values")
@@ -15,6 +13,14 @@ def register(sub) -> None:
 
 
 def cmd_presets(args) -> int:
+    from furuta.plant.params import (  # lazy: start-up time (`presets --help` needs no numpy)
+        FIELDS,
+        PRESET_SOURCES,
+        PRESETS,
+        field_info,
+        get_preset,
+    )
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         values = {name: get_preset(name) for name in PRESETS}
