@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from furuta import Params
-from furuta._jit import first_call
+from furuta._compiling import first_call
 from furuta.plant.dynamics import MP, plant_array, rk4_step
 from furuta.sim.threads import limit_threads, num_threads, run_parts
 from furuta.studies.identify.kernel import predict_all

@@ -9,34 +9,26 @@ equations of motion), :mod:`furuta.control` (the laws, the supervisor, the regis
 :mod:`furuta.sim` (sensors, the per-sample loop, single runs, batches, the stepper),
 :mod:`furuta.studies` (sweeps, robustness, the paper's reproduction, benchmarks),
 :mod:`furuta.viz` (plots, animations) and :mod:`furuta.cli`.
+
+The names below are loaded on first use (PEP 562): ``import furuta`` alone imports neither
+numpy nor numba, so that ``furuta --version`` and ``furuta --help`` answer at once.
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from __future__ import annotations
 
-try:
-    __version__ = version("furuta")
-except PackageNotFoundError:  # running from a source tree
-    __version__ = "0.0.0+unknown"
+import importlib
+import sys
 
-from furuta._jit import configure as _configure_cache  # noqa: E402
-
-_configure_cache()  # before any compiled function is defined
-
-from furuta.control import (  # noqa: E402
-    CONTROLLERS,
-    LQR,
-    TECS,
-    AstromFuruta,
-    Constant,
-    ControllerError,
-    QuanserEnergy,
-    Supervisor,
-    SwingLaw,
-    build_controller,
-    controller_model,
-)
-from furuta.plant import PRESETS, ParameterError, Params, get_preset, linearize, plant_array, wrap  # noqa: E402
-from furuta.sim import IDEAL, QUBE, ClosedLoop, Result, Sensors, SimulationError, simulate  # noqa: E402
+#: the public API: name -> the module that defines it
+_EXPORTS = {
+    **dict.fromkeys(("CONTROLLERS", "LQR", "TECS", "AstromFuruta", "Constant", "ControllerError",
+                     "QuanserEnergy", "Supervisor", "SwingLaw", "build_controller",
+                     "controller_model"), "furuta.control"),
+    **dict.fromkeys(("PRESETS", "ParameterError", "Params", "get_preset", "linearize",
+                     "plant_array", "wrap"), "furuta.plant"),
+    **dict.fromkeys(("IDEAL", "QUBE", "ClosedLoop", "Result", "Sensors", "SimulationError",
+                     "simulate"), "furuta.sim"),
+}
 
 __all__ = [
     "Params", "PRESETS", "get_preset", "ParameterError", "plant_array", "linearize", "wrap",
@@ -44,3 +36,47 @@ __all__ = [
     "ControllerError", "CONTROLLERS", "build_controller", "controller_model", "Sensors",
     "IDEAL", "QUBE", "simulate", "ClosedLoop", "Result", "SimulationError", "__version__",
 ]
+
+
+
+def _lazy(package: str, modules: dict[str, tuple[str, ...]]):
+    """``__getattr__`` and ``__dir__`` (PEP 562) for a package whose public names are loaded on
+    first use: ``modules`` maps each of its modules (relative name) to the names it defines, so
+    that importing one module of the package does not import all of them."""
+    where = {name: f"{package}.{mod}" for mod, names in modules.items() for name in names}
+
+    def __getattr__(name: str):
+        if name not in where:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(where[name]), name)
+        setattr(sys.modules[package], name, value)  # once loaded, an ordinary attribute
+        return value
+
+    def __dir__() -> list[str]:
+        return sorted({*vars(sys.modules[package]), *where})
+
+    return __getattr__, __dir__
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version  # lazy: start-up time
+
+    try:
+        return version("furuta")
+    except PackageNotFoundError:  # running from a source tree
+        return "0.0.0+unknown"
+
+
+def __getattr__(name: str):
+    if name == "__version__":
+        value = _version()
+    elif name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    else:
+        raise AttributeError(f"module 'furuta' has no attribute {name!r}")
+    globals()[name] = value  # once loaded, an ordinary attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from furuta._jit import first_call
+from furuta._compiling import first_call
 from furuta.envs.config import EnvConfig, draw_lanes
 from furuta.envs.kernel import (
     CFG,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from furuta._jit import first_call
+from furuta._compiling import first_call
 from furuta.plant.dynamics import accelerations
 
 

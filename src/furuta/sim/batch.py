@@ -24,7 +24,8 @@ import numba
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT, JIT_INLINE, first_call
+from furuta._compiling import first_call
+from furuta._jit import JIT, JIT_INLINE
 from furuta.constants import DEFAULT_RATE
 from furuta.control.supervisor import C_CATCH, C_MODEL, CSTATE0, N_CSTATE, N_CTRL
 from furuta.plant.dynamics import N_PLANT, TAU_CP, TAU_CR, rk4_step

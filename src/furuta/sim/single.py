@@ -18,7 +18,7 @@ from contextlib import nullcontext
 
 import numpy as np
 
-from furuta._jit import first_call
+from furuta._compiling import first_call
 from furuta.constants import CATCH, DEFAULT_RATE
 from furuta.control.feedback_linearization import controller_model
 from furuta.control.registry import build_controller

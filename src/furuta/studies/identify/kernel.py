@@ -31,7 +31,8 @@ import numpy as np
 from numba import njit
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from furuta._jit import JIT, first_call
+from furuta._compiling import first_call
+from furuta._jit import JIT
 from furuta.plant.dynamics import N_PLANT, amplifier, rk4_step
 from furuta.sim.threads import num_threads, run_parts
 
