@@ -1,7 +1,8 @@
 """The test suite runs with one controller plugin registered: the toy law of
 ``tests/plugins/toy_law.py``, added through ``FURUTA_CONTROLLER_PLUGINS`` the way a third-party
 package adds one (docs/architecture.md).  The registry is read once per process, when
-``furuta`` is first imported, so it is set here, before any test module imports the package;
+``furuta.control.laws`` is first imported, so it is set here, before any test module imports
+the package;
 every compiled kernel of the suite then carries the toy law too, and
 ``tests/test_add_a_controller.py`` runs it through every engine without compiling anything
 twice.  The built-in laws keep their codes (a plugin is appended), so no result changes
@@ -20,4 +21,4 @@ os.environ["FURUTA_CONTROLLER_PLUGINS"] = TOY
 os.environ["PYTHONPATH"] = os.pathsep.join(
     p for p in (str(PLUGINS), os.environ.get("PYTHONPATH", "")) if p)
 
-import furuta  # noqa: E402,F401  (the registry loads the toy law now, before any test module)
+import furuta.control.laws  # noqa: E402,F401  (the registry loads the toy law now)

@@ -13,6 +13,9 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
+import subprocess
+import sys
 import tempfile
 
 import numpy as np
@@ -101,3 +104,17 @@ def test_a_new_law_runs_everywhere_with_one_module_and_one_registration():
     rc, ks, max_theta, swings = out["sweep"]
     assert rc == 0 and ks == [0.0, 0.5, 1.0]
     assert [max_theta, swings] == out["single"]
+
+
+def test_a_plugin_module_imported_before_the_registry_loads():
+    """A plugin's module imports ``furuta.control.gains`` and ``.law`` (the names it needs);
+    imported first, before anything built the registry, it must not meet a half-built registry
+    (the registry imports the plugins when it is built: a circular import if ``furuta.control``
+    built it eagerly)."""
+    code = ("import toy_law\n"
+            "from furuta.control import CONTROLLERS, SWING_LAWS\n"
+            "print(SWING_LAWS[-1] is toy_law.ToyPump, 'toy+lqr' in CONTROLLERS)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=dict(os.environ), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["True", "True"]

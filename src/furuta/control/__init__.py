@@ -5,34 +5,27 @@ supervisor, the registry of named controllers, and the general TECS controller o
 Depends on :mod:`furuta.plant` only.
 """
 
-from furuta.control.astrom import AstromFuruta
-from furuta.control.constant import Constant
-from furuta.control.feedback_linearization import (
-    controller_model,
-    fl_dp_params,
-    fl_voltage,
-    fl_voltage_for_accel,
-)
-from furuta.control.gains import ControllerError, GainInfo, gain, gains_of
-from furuta.control.law import SwingLaw
-from furuta.control.laws import SWING_LAWS
-from furuta.control.lqr import DEFAULT_Q, DEFAULT_R, LQR
-from furuta.control.quanser import QuanserEnergy
-from furuta.control.registry import CONTROLLERS, DEFAULT_GAINS, GAINS, build_controller
-from furuta.control.supervisor import (
-    CTRL,
-    MODE_BALANCE,
-    MODE_KICK,
-    MODE_NAMES,
-    MODE_STOPPED,
-    MODE_SWING,
-    N_CTRL,
-    Supervisor,
-    control_step,
-    supervise,
-)
-from furuta.control.tecs import TECS
-from furuta.control.tecs_energy import TECSEnergy
+from furuta import _lazy
+
+#: the package's names, loaded on first use: module -> names.  Lazy also so that a plugin law's
+#: module can import ``furuta.control.gains`` and ``furuta.control.law`` before the registry
+#: (``furuta.control.laws``) exists: the registry imports the plugins when it is built.
+__getattr__, __dir__ = _lazy(__name__, {
+    "astrom": ("AstromFuruta",),
+    "constant": ("Constant",),
+    "feedback_linearization": ("controller_model", "fl_dp_params", "fl_voltage",
+                               "fl_voltage_for_accel"),
+    "gains": ("ControllerError", "GainInfo", "gain", "gains_of"),
+    "law": ("SwingLaw",),
+    "laws": ("SWING_LAWS",),
+    "lqr": ("DEFAULT_Q", "DEFAULT_R", "LQR"),
+    "quanser": ("QuanserEnergy",),
+    "registry": ("CONTROLLERS", "DEFAULT_GAINS", "GAINS", "build_controller"),
+    "supervisor": ("CTRL", "MODE_BALANCE", "MODE_KICK", "MODE_NAMES", "MODE_STOPPED",
+                   "MODE_SWING", "N_CTRL", "Supervisor", "control_step", "supervise"),
+    "tecs": ("TECS",),
+    "tecs_energy": ("TECSEnergy",),
+})
 
 __all__ = [
     "AstromFuruta", "Constant", "QuanserEnergy", "TECS", "TECSEnergy", "LQR", "Supervisor",
