@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from furuta.cli.common import CLIError
+from furuta.cli.parsing import CLIError
 
 
 def register(sub) -> None:
