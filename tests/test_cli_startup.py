@@ -149,3 +149,18 @@ print(want.endswith("numba-" + source_hash()), len(dispatchers) > 4, paths)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env, timeout=300, check=True).stdout
     assert out.split() == ["True", "True", "{True}"]
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["bench", "--warm-only"], "--warm-only needs --startup"),
+    (["bench", "--baseline", "."], "--baseline needs --startup"),
+    (["bench", "--startup", "--no-batch"], "--no-batch applies to the throughput benchmark"),
+    (["bench", "--startup", "--warm-only", "--cold-reproduce"], "which --warm-only skips"),
+    (["bench", "--startup", "--baseline", "/nonexistent/tree"], "not a furuta source tree"),
+])
+def test_bench_refuses_options_that_do_not_go_together(argv, msg, capsys):
+    from furuta.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert msg in err and err.count("\n") == 1
