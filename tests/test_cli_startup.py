@@ -164,3 +164,28 @@ def test_bench_refuses_options_that_do_not_go_together(argv, msg, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert msg in err and err.count("\n") == 1
+
+
+def test_inline_mode_selects_the_inliner_and_its_own_cache_folder():
+    """FURUTA_INLINE=ir gives numba's IR inliner (faster batch code, slower first compilation)
+    and a cache folder of its own; a bad value is a one-line error before any work."""
+    code = ("import furuta._jit as j\n"
+            "print(j.INLINE, j.JIT_INLINE.get('inline'), j.JIT_INLINE.get('forceinline'), "
+            "j.source_hash())\n")
+
+    def run(mode):
+        env = {**os.environ, "FURUTA_INLINE": mode}
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env=env, timeout=300)
+        assert out.returncode == 0, out.stderr
+        return out.stdout.split()
+
+    llvm, ir, default = run("llvm"), run(" IR "), run("")
+    assert llvm[:3] == ["llvm", "None", "True"] and default == llvm
+    assert ir[:3] == ["ir", "always", "None"]
+    assert ir[3] != llvm[3]  # never the other mode's compiled code
+    env = {**os.environ, "FURUTA_INLINE": "fast"}
+    bad = subprocess.run([sys.executable, "-m", "furuta", "simulate", "--alpha0", "0.1"],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert bad.returncode == 2 and bad.stdout == ""
+    assert bad.stderr == "furuta: error: FURUTA_INLINE must be one of llvm, ir, got 'fast'\n"

@@ -12,11 +12,27 @@ unless they ask.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import TextIO
+
+#: how the hot compiled functions are inlined (``FURUTA_INLINE``, :data:`furuta._jit.JIT_INLINE`):
+#: by LLVM (the default, fast to compile) or by numba's IR inliner (faster batch code)
+INLINE_ENV = "FURUTA_INLINE"
+INLINE_MODES = ("llvm", "ir")
+
+
+def inline_mode() -> str:
+    """The inline mode chosen by ``FURUTA_INLINE`` (empty: ``llvm``); ValueError otherwise."""
+    raw = os.environ.get(INLINE_ENV, "")
+    mode = raw.strip().lower() or INLINE_MODES[0]
+    if mode not in INLINE_MODES:
+        raise ValueError(f"{INLINE_ENV} must be one of {', '.join(INLINE_MODES)}, got {raw!r}")
+    return mode
+
 
 #: a first call that lasts longer than this is a compilation (a cache load takes < 0.5 s)
 NOTICE_AFTER_S = 1.0

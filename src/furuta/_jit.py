@@ -28,18 +28,24 @@ from pathlib import Path
 import numba
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
+from furuta._compiling import inline_mode
+
 #: numba options shared by every compiled function of the package.  ``error_model="numpy"``
 #: lets divisions by zero give inf/nan (caught by the divergence check) instead of raising, and
 #: removes a branch from every division on the hot path.
 JIT = {"cache": True, "error_model": "numpy"}
-#: the hot functions are inlined into their callers (no call cost, values kept in registers) by
-#: LLVM: ``forceinline`` marks them ``alwaysinline``.  numba's own IR inliner
-#: (``inline="always"``) gave the same machine code, but it re-translated and re-typed every
-#: inlined body, nested bodies included, at every call site: the closed-loop kernel spent 52 s
-#: of its 62 s first compilation there on the 2-core development machine (issue 11).  Each such
-#: function is also compiled and cached on its own, so a kernel compiled later (the batch after
-#: the single run) loads its callees from the cache instead of compiling them again.
-JIT_INLINE = {**JIT, "forceinline": True}
+#: the hot functions are inlined into their callers (no call cost, values kept in registers).
+#: By default LLVM inlines them (``forceinline`` marks them ``alwaysinline``).  numba's own IR
+#: inliner (``inline="always"``) re-translates and re-types every inlined body, nested bodies
+#: included, at every call site: the closed-loop kernel spent 52 s of its 62 s first compilation
+#: there on the 2-core development machine (issue 11).  Each such function is also compiled and
+#: cached on its own, so a kernel compiled later (the batch after the single run) loads its
+#: callees from the cache instead of compiling them again.  The IR inliner's machine code is
+#: faster in the batch kernel (about 25 % on one thread on the development machine, median of 8
+#: alternating runs; docs/startup.md): ``FURUTA_INLINE=ir`` selects it, for long sweeps where
+#: throughput matters more than a first compilation about 3 times longer.
+INLINE = inline_mode()
+JIT_INLINE = {**JIT, "forceinline": True} if INLINE == "llvm" else {**JIT, "inline": "always"}
 #: the leaves (small functions whose callees, if any, are leaves too) are
 #: inlined by numba's IR inliner, which is cheap for them and spares a compilation of their own
 JIT_LEAF = {**JIT, "inline": "always"}
@@ -77,8 +83,9 @@ def controller_plugins() -> tuple[type, ...]:
 
 def source_hash() -> str:
     """Hash of the package's sources that hold compiled code (``njit`` or ``@intrinsic``), of
-    the controller plugins' modules and of the numba version; well under 1 ms without plugins."""
-    h = hashlib.sha1(numba.__version__.encode())
+    the controller plugins' modules, of the numba version and of the inline mode
+    (``FURUTA_INLINE``); well under 1 ms without plugins."""
+    h = hashlib.sha1(numba.__version__.encode() + INLINE.encode())
     root = Path(__file__).parent
     for path in sorted(root.rglob("*.py")):
         text = path.read_bytes()

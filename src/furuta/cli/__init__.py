@@ -16,7 +16,7 @@ import os
 import sys
 import warnings
 
-from furuta._compiling import notify_compilations
+from furuta._compiling import inline_mode, notify_compilations
 from furuta.cli.parsing import (
     EXIT_USAGE,
     CLIError,
@@ -102,6 +102,11 @@ def _shared_parser() -> _Parser:
 
 
 def _main(argv: list[str] | None, *, work: bool, parser: _Parser | None = None) -> int:
+    try:
+        inline_mode()  # checked before anything imports the compiled code
+    except ValueError as exc:
+        print(f"furuta: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     if parser is None:
         parser = build_parser(named_command(sys.argv[1:] if argv is None else argv))
     if work and sys.stderr.isatty():  # a person is waiting: say when a kernel compiles
