@@ -30,7 +30,7 @@ from furuta.cli.parsing import (
 EXIT_INTERNAL = 70
 
 #: the subcommands, in the order ``furuta --help`` lists them (module furuta.cli.NAME each), with
-#: the one-line help that their ``register`` gives (tests/test_cli_startup.py checks they agree):
+#: their one-line help (the one home of it: each module's ``register`` reads it here), so that
 #: ``furuta --help`` lists them without importing any of them, and ``furuta NAME ...`` imports
 #: only module NAME
 COMMANDS = {

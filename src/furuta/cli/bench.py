@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 
+from furuta.cli import COMMANDS
 from furuta.cli.parsing import CLIError
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="measure simulation speed")
+    p = sub.add_parser("bench", help=COMMANDS["bench"])
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--no-batch", action="store_true", help="skip the batch benchmark")

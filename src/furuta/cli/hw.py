@@ -7,6 +7,7 @@ import json
 import math
 from types import SimpleNamespace
 
+from furuta.cli import COMMANDS
 from furuta.cli.checks import REALTIME_MAX_SAMPLES, check_samples, fmt_count, given
 from furuta.cli.common import (
     CLIError,
@@ -54,7 +55,7 @@ EXCITE_ARM_LIMIT = 90.0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("hw", help="check a QUBE's signs, record identification data")
+    p = sub.add_parser("hw", help=COMMANDS["hw"])
     hw = p.add_subparsers(dest="hw_command", parser_class=type(p))
     c = hw.add_parser("check", help="read the encoders, pulse the motor, check the signs")
     add_hardware_options(c, confirm_help="apply the pulse without asking")

@@ -9,6 +9,7 @@ import sys
 import warnings
 from types import SimpleNamespace
 
+from furuta.cli import COMMANDS
 from furuta.cli.checks import fmt_count, fmt_seconds
 from furuta.cli.common import (
     CLIError,
@@ -38,7 +39,7 @@ from furuta.studies.identify.windows import PAST
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "identify", help="fit plant parameters to recorded runs (multi-step prediction error)",
+        "identify", help=COMMANDS["identify"],
         description="Fit the chosen plant parameters to recorded runs: windows of each record "
                     "are simulated from estimated states with the recorded voltages and the "
                     "angle error is minimised; writes DIR/identified.json, a preset file for "

@@ -22,6 +22,7 @@ import threading
 import warnings
 from types import SimpleNamespace
 
+from furuta.cli import COMMANDS
 from furuta.cli import run as run_cmd
 from furuta.cli import simulate as simulate_cmd
 from furuta.cli.checks import effective_gains, given, samples_of, track_options
@@ -54,8 +55,7 @@ def _port(text: str) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("lab", help="a browser page: tune the controllers live, watch the "
-                       "pendulum, drive the QUBE",
+    p = sub.add_parser("lab", help=COMMANDS["lab"],
                        description="Start a local web server and open its page: the 3-D QUBE, "
                                    "live plots, every gain of the controllers, and with "
                                    "--hardware the QUBE run by the loop of furuta run "

@@ -7,6 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from furuta.cli import COMMANDS
 from furuta.cli.checks import given
 from furuta.cli.common import (
     CLIError,
@@ -24,7 +25,7 @@ from furuta.plant.linearize import linearize
 
 
 def register(sub) -> None:
-    p = sub.add_parser("lqr", help="design the balance LQR and print K and the eigenvalues")
+    p = sub.add_parser("lqr", help=COMMANDS["lqr"])
     add_plant_options(p)
     p.add_argument("--lqr-q", nargs=4, type=_number, metavar="Q", help="diag(Q)")
     p.add_argument("--lqr-r", type=_positive, help="R")

@@ -8,6 +8,7 @@ import math
 import sys
 from types import SimpleNamespace
 
+from furuta.cli import COMMANDS
 from furuta.cli.checks import given, initial_state
 from furuta.cli.common import (
     CLIError,
@@ -45,8 +46,7 @@ def _mesh(text: str) -> tuple[int, ...]:
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "optimal", help="the time-optimal swing-up (CasADi + IPOPT): the bound for every "
-                        "controller",
+        "optimal", help=COMMANDS["optimal"],
         description="Minimum-time swing-up from the start state (default hanging at rest) to "
                     "upright at rest (theta free) with |V| <= v_max and |theta| <= the arm "
                     "limit, by Radau collocation with CasADi and IPOPT on the project's "

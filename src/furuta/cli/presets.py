@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import warnings
 
+from furuta.cli import COMMANDS
+
 
 def register(sub) -> None:
-    p = sub.add_parser("presets", help="list the parameter presets with their values")
+    p = sub.add_parser("presets", help=COMMANDS["presets"])
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_presets)
 

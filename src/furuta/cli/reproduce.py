@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
+from furuta.cli import COMMANDS
 from furuta.cli.checks import given
 from furuta.cli.common import (
     CLIError,
@@ -20,7 +21,7 @@ from furuta.studies.reproduce import EXPERIMENTS, ReproduceError, reproduce, sel
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "reproduce", help="reproduce the paper's figures, claims and comparison",
+        "reproduce", help=COMMANDS["reproduce"],
         description="Re-run every experiment of Rodríguez-Cortés (2018) in simulation and write "
                     "figures (PNG, SVG), CSV data, claims.md, comparison.md and report.html.")
     p.add_argument("--out", default="results", help="output folder (default results/)")

@@ -10,6 +10,7 @@ import shutil
 from types import SimpleNamespace
 
 from furuta._io import atomic_write
+from furuta.cli import COMMANDS
 from furuta.cli.checks import (
     BATCH_LIMIT,
     BATCH_SPEED,
@@ -54,7 +55,7 @@ OFAT_ANGLES = 24
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "robustness", help="success rate of every controller over the uncertainty set")
+        "robustness", help=COMMANDS["robustness"])
     p.add_argument("--samples", type=_count, default=200, help="number of sampled plants")
     p.add_argument("--seed", type=_seed, default=0,
                    help="seed of the uncertainty sample (0 .. 2**64 - 1)")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
+from furuta.cli import COMMANDS
 from furuta.cli.checks import check_controller_options, given
 from furuta.cli.common import (
     CLIError,
@@ -42,7 +43,7 @@ DEFAULT_T_FINAL = 20.0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("run", help="run a controller in real time on a QUBE (or the virtual one)")
+    p = sub.add_parser("run", help=COMMANDS["run"])
     add_hardware_options(p, confirm_help="do not ask for confirmation, and start even if the "
                                          "pendulum is not hanging at rest")
     add_plant_options(p)

@@ -7,6 +7,7 @@ import json
 import sys
 from types import SimpleNamespace
 
+from furuta.cli import COMMANDS
 from furuta.cli.checks import (
     ENGINE_SAMPLE_COST,
     SAMPLE_BYTES,
@@ -58,7 +59,7 @@ _NOT_TRACKING = (("arm_limit", "--arm-limit"), ("no_arm_limit", "--no-arm-limit"
 
 
 def register(sub) -> None:
-    p = sub.add_parser("simulate", help="simulate one closed-loop run")
+    p = sub.add_parser("simulate", help=COMMANDS["simulate"])
     add_plant_options(p)
     add_controller_options(p, default=DEFAULT_CONTROLLER, extra=(TRAJ_LQR,))
     g = p.add_argument_group("run")

@@ -13,6 +13,7 @@ import shlex
 import sys
 from types import SimpleNamespace
 
+from furuta.cli import COMMANDS
 from furuta.cli.checks import (
     BATCH_LIMIT,
     BATCH_SPEED,
@@ -71,7 +72,7 @@ PROBE_STEPS = 5 * 10**6
 def register(subparsers) -> None:
     """Add ``furuta sweep`` to the ``furuta`` command line."""
     p = subparsers.add_parser(
-        "sweep", help="grid / random studies over gains, initial states and plant parameters",
+        "sweep", help=COMMANDS["sweep"],
         description="Run many closed-loop runs over a grid (--param) and/or random samples "
                     "(--sample, --mc) and write DIR/runs.parquet, DIR/summary.json and plots.")
     add_plant_options(p)

@@ -10,6 +10,7 @@ import shlex
 import sys
 from types import SimpleNamespace
 
+from furuta.cli import COMMANDS
 from furuta.cli.checks import BATCH_LIMIT, BATCH_SPEED, check_work, fmt_count, given, samples_of
 from furuta.cli.common import (
     SEED_MAX,
@@ -40,7 +41,7 @@ from furuta.studies.tune.store import GAINS_FILE, STATE_FILE, prepare_folder, re
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "tune", help="tune a controller's gains for success over the uncertainty set (CMA-ES)",
+        "tune", help=COMMANDS["tune"],
         description="Search a controller's gains with CMA-ES for the highest success over a "
                     "training sample of the robustness study's uncertainty set (then the "
                     "fastest swing-up), re-measure the best on a held-out sample and write "
