@@ -112,6 +112,12 @@ def test_first_call_announces_a_long_first_call_and_its_duration():
     assert len(lines) == 2
     assert lines[0].startswith("furuta: compiling the batch kernel, once per machine, about ")
     assert lines[1].startswith("furuta: compiled the batch kernel in ")
+    failed = Stream()
+    with pytest.raises(RuntimeError):
+        with first_call("the batch kernel", stream=failed, after_s=0.0):
+            assert failed.announced.wait(10.0)
+            raise RuntimeError("the compilation failed")
+    assert len(failed.getvalue().splitlines()) == 1  # no "compiled" line after a failure
 
 
 def test_first_call_is_silent_when_quick_or_when_nobody_asked():

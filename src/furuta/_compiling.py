@@ -85,13 +85,15 @@ def first_call(what: str, *, stream: TextIO | None = None,
     timer = threading.Timer(after_s, announce)
     timer.daemon = True
     timer.start()
+    ok = False
     try:
         yield
+        ok = True
     finally:
         with lock:
             ended[0] = True
         timer.cancel()
-        if shown.is_set():
+        if shown.is_set() and ok:  # after a failure, the failure speaks for itself
             out.write(f"furuta: compiled {what} in {time.perf_counter() - t0:.1f} s "
                       "(kept in the cache for the next runs)\n")
             out.flush()
