@@ -236,11 +236,16 @@ def test_the_stop_button_leaves_the_virtual_qube_at_0_v_with_the_amplifier_off(l
     page = lab("?target=qube&t_final=20")
     expect(page.locator("#stop-box")).to_be_visible()
     expect(page.locator("#command")).to_contain_text("furuta run --hardware virtual")
+    previous = None
     for _ in range(3):
         page.click("#start")
         (client,) = [c for c in server.lab.clients.values() if c.hw_plan is not None]
-        run = client.hw
         deadline = time.monotonic() + TIMEOUT / 1000
+        # the server starts the run when it has read the page's message: wait for this run
+        while client.hw is None or client.hw is previous:
+            assert time.monotonic() < deadline, "the run did not start"
+            time.sleep(0.01)
+        run = previous = client.hw
         while len(run.rows) < 50 and not run.done:  # the loop is going: 0.1 s of samples
             assert time.monotonic() < deadline, run.phase
             time.sleep(0.01)
