@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -127,3 +128,10 @@ def test_first_call_is_silent_when_quick_or_when_nobody_asked():
     assert out.getvalue() == ""
     with first_call("the batch kernel", after_s=0.0):  # no stream set: nothing to write to
         pass
+
+    class Compiled:  # a dispatcher with a compiled signature in this process: no first call
+        signatures = ["(float64,)"]
+
+    with first_call("the batch kernel", kernel=Compiled(), stream=out, after_s=0.0):
+        time.sleep(0.05)  # long enough for the timer, were it started
+    assert out.getvalue() == ""

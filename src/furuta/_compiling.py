@@ -44,7 +44,6 @@ COMPILE_S = {
     "the model for complex numbers": 3.0,
     "the closed-loop kernel": 15.0,
     "the batch kernel": 8.0,
-    "the one-sample stepper": 6.0,
     "the environment kernel": 10.0,
     "the identification kernel": 6.0,
 }
@@ -58,13 +57,14 @@ def notify_compilations(stream: TextIO | None) -> None:
 
 
 @contextmanager
-def first_call(what: str, *, stream: TextIO | None = None,
+def first_call(what: str, *, kernel=None, stream: TextIO | None = None,
                after_s: float = NOTICE_AFTER_S) -> Iterator[None]:
     """Around the first call of the kernel ``what`` (a key of :data:`COMPILE_S`) in this
     process: announce it on ``stream`` (default: the one set by :func:`notify_compilations`)
-    if it lasts longer than ``after_s``."""
+    if it lasts longer than ``after_s``.  With ``kernel`` (its dispatcher), nothing happens once
+    it has a compiled signature in this process."""
     out = stream if stream is not None else _STREAM[0]
-    if out is None:
+    if out is None or (kernel is not None and kernel.signatures):
         yield
         return
     shown = threading.Event()

@@ -28,6 +28,7 @@ from furuta.cli import simulate as simulate_cmd
 from furuta.cli.checks import effective_gains, given, samples_of, track_options
 from furuta.cli.common import CLIError, _Parser, add_preset_file_option
 from furuta.cli.hardware_common import open_qube
+from furuta.cli.parsing import _whole
 from furuta.control.registry import GAINS
 from furuta.hardware import HARDWARE, HardwareError
 from furuta.hardware.hil import load_hil
@@ -45,10 +46,7 @@ WS_MAX_SIZE = 1 << 20
 
 
 def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    v = _whole(text)
     if not 0 <= v <= 65535:
         raise argparse.ArgumentTypeError(f"must be in 0 .. 65535 (0: any free port): {text!r}")
     return v

@@ -78,15 +78,10 @@ class Lanes:
         """One step of every lane with the modes and actions set (groups of lanes in parallel
         threads, the first on this one); returns the number of non-finite actions."""
         P, L, cfg, io, groups = self.P, self.L, self.cfg, self.io, self.groups
-        if not env_lanes.signatures:  # compile (or load) once, on this thread
-            with first_call("the environment kernel"):
-                return self._run_groups(P, L, cfg, io, groups)
-        return self._run_groups(P, L, cfg, io, groups)
-
-    def _run_groups(self, P, L, cfg, io, groups) -> int:
-        if len(groups) == 1:
-            return env_lanes(0, self.n, P, L, cfg, io)
-        return sum(run_parts(env_lanes, [(lo, hi, P, L, cfg, io) for lo, hi in groups]))
+        with first_call("the environment kernel", kernel=env_lanes):
+            if len(groups) == 1:
+                return env_lanes(0, self.n, P, L, cfg, io)
+            return sum(run_parts(env_lanes, [(lo, hi, P, L, cfg, io) for lo, hi in groups]))
 
     def prepare_resets(self, lanes, generators, states=None) -> None:
         """Draw the starts of lanes ``lanes`` (indices), lane ``lanes[k]`` from

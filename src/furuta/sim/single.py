@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Callable
-from contextlib import nullcontext
 
 import numpy as np
 
@@ -117,7 +116,7 @@ def simulate(
         raise SimulationError("a Python callable controller needs engine='python' or 'scipy'")
     c = controller.pack(pm) if packed else None
     if engine == "compiled":
-        with first_call("the closed-loop kernel") if not run_kernel.signatures else nullcontext():
+        with first_call("the closed-loop kernel", kernel=run_kernel):
             m = run_kernel(x0, p, c, s, T, n, int(substeps), rng, True, out_t, out_x, out_v,
                            out_mode, met)
     else:
