@@ -1,5 +1,7 @@
-"""One-thread batch throughput of the two inline modes (``FURUTA_INLINE=llvm`` and ``ir``),
-and optionally of an older source tree, in alternating fresh processes (docs/startup.md).
+"""Throughput of the two inline modes (``FURUTA_INLINE=llvm`` and ``ir``), and optionally of
+an older source tree, in alternating fresh processes (docs/startup.md): the one-thread batch
+(steps/s) and the single compiled run (``single_run_ms``: a 15 s TECS+LQR run at 1 kHz with
+its trajectory recorded, best of 20).
 
     python benchmarks/inline.py [--rounds 8] [--baseline DIR]
 
@@ -17,7 +19,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-#: what each process measures: best of 5 batches of 1024 runs x 5 s, TECS+LQR, 1 kHz, one thread
+#: what each process measures: best of 5 batches of 1024 runs x 5 s, TECS+LQR, 1 kHz, one
+#: thread; then the best of 20 single runs through ``furuta.simulate``'s compiled kernel
 PROBE = r"""
 import time
 import numpy as np
@@ -47,7 +50,20 @@ with limit_threads(1):
         t0 = time.perf_counter()
         run_batch(x0, p, c, s, t_final=5.0)
         best = min(best, time.perf_counter() - t0)
-print(n * 5000 / best)
+from furuta.sim.loop import run_kernel
+from furuta.sim.metrics import N_MET
+from furuta.sim.sensors import make_rng
+m = 15000
+bufs = (np.zeros(m + 1), np.zeros((m + 1, 4)), np.zeros(m + 1), np.zeros(m + 1, dtype=np.int64))
+met = np.zeros(N_MET)
+x1 = np.array([0.0, 0.1, 0.0, 0.0])
+run_kernel(x1, p, c, s, 1e-3, m, 1, make_rng(0), True, *bufs, met)
+single = float("inf")
+for _ in range(20):
+    t0 = time.perf_counter()
+    run_kernel(x1, p, c, s, 1e-3, m, 1, make_rng(0), True, *bufs, met)
+    single = min(single, time.perf_counter() - t0)
+print(n * 5000 / best, single * 1e3)
 """
 
 
@@ -63,16 +79,20 @@ def main() -> None:
         src = Path(args.baseline).resolve() / "src"
         builds["baseline"] = {**env, "PYTHONPATH": str(src)}
     figures: dict[str, list[float]] = {b: [] for b in builds}
+    singles: dict[str, list[float]] = {b: [] for b in builds}
     for r in range(args.rounds + 1):
         for b, benv in builds.items():
             out = subprocess.run([sys.executable, "-c", PROBE], env=benv, capture_output=True,
                                  text=True, check=True)
             if r:  # round 0 warms (or fills) each build's cache
-                figures[b].append(float(out.stdout))
+                batch, single = (float(v) for v in out.stdout.split())
+                figures[b].append(batch)
+                singles[b].append(single)
         print(f"round {r}/{args.rounds}", file=sys.stderr)
     for b, v in figures.items():
-        print(f"{b:16s} median {statistics.median(v):.3g} steps/s, best {max(v):.3g} "
-              f"({len(v)} rounds, one thread)")
+        print(f"{b:16s} batch median {statistics.median(v):.3g} steps/s, best {max(v):.3g} "
+              f"(one thread); single run median {statistics.median(singles[b]):.2f} ms, best "
+              f"{min(singles[b]):.2f} ms ({len(v)} rounds)")
 
 
 if __name__ == "__main__":

@@ -46,6 +46,16 @@ JIT = {"cache": True, "error_model": "numpy"}
 #: throughput matters more than a first compilation about 3 times longer.
 INLINE = inline_mode()
 JIT_INLINE = {**JIT, "forceinline": True} if INLINE == "llvm" else {**JIT, "inline": "always"}
+#: numba's reference counting (``_nrt``) off, for a function that takes arrays from its caller
+#: and indexes them, or makes views of them that live no longer than the call, and allocates
+#: no array.  With it on, every array argument and view costs an atomic increment and decrement
+#: of the array's count per call, which LLVM's inlining keeps: in the batch kernel a fifth of
+#: the time went there (issue 11, docs/startup.md).
+JIT_NORC = {**JIT, "_nrt": False}
+#: an inlined function of the hot path that takes arrays (the sample's delay line and metrics,
+#: the lanes' blocks); as the others under ``FURUTA_INLINE=ir``, where inlined bodies follow
+#: their caller's setting
+JIT_INLINE_NORC = {**JIT_INLINE, "_nrt": False} if INLINE == "llvm" else JIT_INLINE
 #: the leaves (small functions whose callees, if any, are leaves too) are
 #: inlined by numba's IR inliner, which is cheap for them and spares a compilation of their own
 JIT_LEAF = {**JIT, "inline": "always"}

@@ -152,7 +152,7 @@ class FurutaEnv(gym.Env):
         lanes = self._lanes
         # what a step reads and passes, once: the kernel's arrays, the lane's column of the
         # exchange (contiguous for one lane) and its observation slots
-        self._args = (0, 1, lanes.P, lanes.L, lanes.cfg, lanes.io)
+        self._args = (0, 1, lanes.P, lanes.L, lanes.cfg, lanes.io, lanes.scratch[0])
         self._col = lanes.io[:, 0]
         self._obs = lanes.io[IO_OBS:IO_OBS + 6, 0]
         self._generators = [None]

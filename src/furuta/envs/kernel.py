@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT, JIT_INLINE
+from furuta._jit import JIT_INLINE, JIT_INLINE_NORC, JIT_NORC
 from furuta.control.supervisor import MODE_BALANCE, MODE_STOPPED, MODE_SWING
 from furuta.layout import Layout
 from furuta.plant.dynamics import N_PLANT, TAU_CP, TAU_CR, rk4_step, sincos, wrap
@@ -89,9 +89,16 @@ R_HEIGHT, R_EXP_QUADRATIC, R_GYM_BRT = 0, 1, 2
 #: lanes integrated together by the SIMD loop: their states fit in the first-level cache for
 #: all the substeps of a hold
 CHUNK = 64
+#: rows of the scratch block of :func:`integrate_lanes`: the state, the voltage and the step
+N_SCRATCH = 6
 
 
-@njit(**JIT_INLINE)
+def scratch() -> np.ndarray:
+    """A scratch block for :func:`env_lanes` (one per thread that runs it)."""
+    return np.zeros((N_SCRATCH, CHUNK))
+
+
+@njit(**JIT_INLINE_NORC)
 def simd_plant(P, j):
     """Plant of lane ``j`` as a tuple from the block ``P`` (one column per lane), its Coulomb
     levels the constant 0.0: the model's friction branch is removed at compile time and the lane
@@ -99,13 +106,13 @@ def simd_plant(P, j):
     return column_tuple_with(P, j, N_PLANT, TAU_CR, 0.0, TAU_CP, 0.0)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def lane_plant(P, j):
     """Plant of lane ``j`` as a tuple from the block ``P``, every entry as stored."""
     return column_tuple_with(P, j, N_PLANT, TAU_CR, P[TAU_CR, j], TAU_CP, P[TAU_CP, j])
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def lane_state(io, j):
     return io[IO_TH, j], io[IO_AL, j], io[IO_TD, j], io[IO_AD, j]
 
@@ -116,7 +123,7 @@ def upright_mode(alpha, catch):
     return MODE_BALANCE if abs(wrap(alpha - np.pi)) < catch else MODE_SWING
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def reward_of(y, cos_alpha, v, cfg):
     """The reward of a step that ended in measurement ``y`` (``cos_alpha = cos y[1]``) with
     ``v`` volts applied (docs/envs.md#reward)."""
@@ -135,15 +142,14 @@ def reward_of(y, cos_alpha, v, cfg):
     return max(0.0, 1.0 - (cfg[w] * abs(err) + cfg[w + 1] * abs(y[0])) / np.pi)
 
 
-@njit(**JIT_INLINE)
-def integrate_lanes(lo, hi, P, io, sub):
+@njit(**JIT_INLINE_NORC)
+def integrate_lanes(lo, hi, P, io, sub, S):
     """The hold interval of the stepping lanes among ``lo .. hi - 1`` (none with Coulomb
-    friction), :data:`CHUNK` lanes at a time.  A chunk's states are copied to a scratch block
-    allocated here, which the compiler knows no other array overlaps, so the loop over its lanes
-    has no branches, no calls and no overlap checks and compiles to SIMD instructions; the
-    plants are read in place.  A lane that does not step integrates in the scratch block too,
-    but its state is not written back."""
-    S = np.empty((6, CHUNK))
+    friction), :data:`CHUNK` lanes at a time.  A chunk's states are copied to the scratch
+    block ``S`` (``(N_SCRATCH, CHUNK)``, the caller's), so the loop over its lanes has no
+    branches and no calls and compiles to SIMD instructions; the plants are read in place.  A
+    lane that does not step integrates in the scratch block too, but its state is not written
+    back."""
     TH, AL, TD, AD, V, HS = S[0], S[1], S[2], S[3], S[4], S[5]
     for c0 in range(lo, hi, CHUNK):
         c = min(CHUNK, hi - c0)
@@ -165,15 +171,19 @@ def integrate_lanes(lo, hi, P, io, sub):
                 io[IO_TH, j], io[IO_AL, j], io[IO_TD, j], io[IO_AD, j] = TH[i], AL[i], TD[i], AD[i]
 
 
-@njit(**JIT, nogil=True)
-def env_lanes(lo, hi, P, L, cfg, io):
+@njit(**JIT_NORC, nogil=True)
+def env_lanes(lo, hi, P, L, cfg, io, S):
     """One environment step of lanes ``lo .. hi - 1``: ``P`` holds their plants (column ``j``
     is lane ``j``'s), ``L`` what they keep (row ``j`` is lane ``j``, :data:`LANE`), ``cfg`` the
     configuration (:data:`CFG`), ``io`` what the caller exchanges (column ``j`` is lane ``j``,
     :data:`IO`): row ``mode`` says what a lane does, row ``action`` holds its action in
     ``[-1, 1]`` (scaled to ``+-v_max``), rows ``obs``, ``reward``, ``terminated``, ``truncated``
-    and the others receive the results (module docstring).  Returns how many stepped lanes had a
-    non-finite action (given 0 V)."""
+    and the others receive the results (module docstring); ``S`` is a scratch block
+    (:func:`scratch`), one per thread.  Returns how many stepped lanes had a non-finite action
+    (given 0 V).
+
+    It allocates nothing, so it is compiled without reference counting
+    (:data:`furuta._jit.JIT_NORC`): its per-lane views of ``L`` cost nothing."""
     s = cfg[_C.sensors:_C.sensors + N_SENS]
     T = cfg[_C.period]
     sub = int(cfg[_C.substeps])
@@ -210,7 +220,7 @@ def env_lanes(lo, hi, P, L, cfg, io):
     # Both perform exactly each lane's operations (no reordering, no fused steps), so a lane's
     # result does not depend on the path.
     if hi - lo > 1 and not coulomb:
-        integrate_lanes(lo, hi, P, io, sub)
+        integrate_lanes(lo, hi, P, io, sub, S)
     else:
         for j in range(lo, hi):
             if io[IO_MODE, j] != STEP:

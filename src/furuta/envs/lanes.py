@@ -44,6 +44,7 @@ from furuta.envs.kernel import (
     SKIP,
     STEP,
     env_lanes,
+    scratch,
 )
 from furuta.sim.metrics import N_MET, metrics_dict
 from furuta.sim.threads import num_threads, run_parts
@@ -72,6 +73,8 @@ class Lanes:
         groups = min(num_threads(), max(1, n // 16)) if n >= PARALLEL_FROM else 1
         cuts = np.linspace(0, n, groups + 1).round().astype(np.int64)
         self.groups = [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        #: one scratch block per group (groups run in parallel threads)
+        self.scratch = [scratch() for _ in self.groups]
 
     # -- the kernel ---------------------------------------------------------------------------
     def run(self) -> int:
@@ -80,8 +83,9 @@ class Lanes:
         P, L, cfg, io, groups = self.P, self.L, self.cfg, self.io, self.groups
         with first_call("the environment kernel", kernel=env_lanes):
             if len(groups) == 1:
-                return env_lanes(0, self.n, P, L, cfg, io)
-            return sum(run_parts(env_lanes, [(lo, hi, P, L, cfg, io) for lo, hi in groups]))
+                return env_lanes(0, self.n, P, L, cfg, io, self.scratch[0])
+            return sum(run_parts(env_lanes, [(lo, hi, P, L, cfg, io, S) for (lo, hi), S
+                                             in zip(groups, self.scratch, strict=True)]))
 
     def prepare_resets(self, lanes, generators, states=None) -> None:
         """Draw the starts of lanes ``lanes`` (indices), lane ``lanes[k]`` from

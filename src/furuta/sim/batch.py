@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from furuta._compiling import first_call
-from furuta._jit import JIT, JIT_INLINE
+from furuta._jit import JIT, JIT_INLINE_NORC, JIT_NORC
 from furuta.constants import DEFAULT_RATE
 from furuta.control.supervisor import C_CATCH, C_MODEL, CSTATE0, N_CSTATE, N_CTRL
 from furuta.plant.dynamics import N_PLANT, TAU_CP, TAU_CR, rk4_step
@@ -39,7 +39,7 @@ from furuta.sim.threads import num_threads, run_parts
 LANES = 16
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def lane_plant(P, j, tau_cr, tau_cp):
     """Plant of lane ``j`` as a tuple, from the lane-major ``(N_PLANT, LANES)`` array ``P``,
     with the Coulomb levels ``tau_cr``, ``tau_cp`` given apart: a group without Coulomb
@@ -48,8 +48,13 @@ def lane_plant(P, j, tau_cr, tau_cp):
     return column_tuple_with(P, j, N_PLANT, TAU_CR, tau_cr, TAU_CP, tau_cp)
 
 
-@njit(**JIT)
-def run_lanes(runs, x0, plants, ctrls, sens, seeds, periods, counts, substeps, out):
+#: the per-lane scratch rows of :func:`run_lanes`: the state, voltage, hold step and time
+_SCRATCH = 7
+
+
+@njit(**JIT_NORC)
+def run_lanes(runs, x0, plants, ctrls, sens, seeds, periods, counts, substeps, out, Z, FILT,
+              CST, STATE, RING, MET, P, active, rng):
     """Runs ``runs`` (at most :data:`LANES`, all with the same ``substeps``) in lockstep.
 
     Sample by sample, each lane does its discrete part (:func:`~furuta.sim.loop.sample_control`,
@@ -59,28 +64,22 @@ def run_lanes(runs, x0, plants, ctrls, sens, seeds, periods, counts, substeps, o
     :func:`~furuta.sim.loop.run_kernel` on run ``runs[j]``, so its metrics (``out`` rows) are
     bit-for-bit those of the run alone; finished lanes integrate a zero-length step until the
     slowest lane is done.
+
+    ``Z`` to ``rng`` are the scratch arrays of :func:`run_groups` (at least :data:`LANES`
+    lanes each), so this function allocates nothing and is compiled without reference
+    counting (``JIT_NORC``): the row views it hands to the sensors and metrics cost nothing.
     """
     w = runs.shape[0]
     sub = substeps[runs[0]]
-    TH = np.zeros(w)
-    AL = np.zeros(w)
-    TD = np.zeros(w)
-    AD = np.zeros(w)
-    V = np.zeros(w)
-    HS = np.zeros(w)
-    TT = np.zeros(w)
-    FILT = np.zeros((w, len(FILTER0)))
-    CST = np.zeros((w, N_CSTATE))
-    STATE = np.zeros(w, dtype=np.uint64)
-    RING = np.zeros((w, N_SSTATE))
-    MET = np.zeros((w, N_MET))  # this thread's own rows: no shared reference counts
-    P = np.zeros((N_PLANT, w))
-    active = np.ones(w, dtype=np.bool_)
-    rng = np.zeros(1, dtype=np.uint64)
+    TH, AL, TD, AD, V, HS, TT = Z[0], Z[1], Z[2], Z[3], Z[4], Z[5], Z[6]
     coulomb = False
     n_max = 0
     for j in range(w):
         i = runs[j]
+        TT[j] = 0.0
+        active[j] = True
+        for r in range(N_SSTATE):
+            RING[j, r] = 0.0
         TH[j], AL[j], TD[j], AD[j] = x0[i, 0], x0[i, 1], x0[i, 2], x0[i, 3]
         FILT[j, 0], FILT[j, 1], FILT[j, 2], FILT[j, 3], FILT[j, 4] = FILTER0
         CST[j, 0], CST[j, 1] = CSTATE0
@@ -146,9 +145,18 @@ def run_groups(first, stride, order, bounds, x0, plants, ctrls, sens, seeds, per
     ``order[bounds[g]:bounds[g + 1]]``), one :func:`run_lanes` call each.  It releases the GIL:
     :func:`run_batch` gives thread ``t`` of ``stride`` the groups from ``t``, so with the groups
     longest first (:func:`lane_groups`) every thread gets a similar mix of long and short runs."""
+    Z = np.zeros((_SCRATCH, LANES))
+    FILT = np.zeros((LANES, len(FILTER0)))
+    CST = np.zeros((LANES, N_CSTATE))
+    STATE = np.zeros(LANES, dtype=np.uint64)
+    RING = np.zeros((LANES, N_SSTATE))
+    MET = np.zeros((LANES, N_MET))  # this thread's own rows: no shared reference counts
+    P = np.zeros((N_PLANT, LANES))
+    active = np.ones(LANES, dtype=np.bool_)
+    rng = np.zeros(1, dtype=np.uint64)
     for g in range(first, bounds.shape[0] - 1, stride):
         run_lanes(order[bounds[g]:bounds[g + 1]], x0, plants, ctrls, sens, seeds, periods,
-                  counts, substeps, out)
+                  counts, substeps, out, Z, FILT, CST, STATE, RING, MET, P, active, rng)
 
 
 _I1, _F1 = numba.int64[::1], numba.float64[::1]

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from furuta._jit import JIT, JIT_INLINE
+from furuta._jit import JIT, JIT_INLINE, JIT_INLINE_NORC
 from furuta.control.supervisor import C_CATCH, C_MODEL, CSTATE0, N_CTRL, supervise
 from furuta.plant.dynamics import N_PLANT, amplifier, rk4_step
 from furuta.sim.metrics import check_divergence, metrics_init, metrics_update
@@ -32,7 +32,7 @@ from furuta.sim.sensors import (
 )
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def actuate(v_cmd, k, s, ring, plant):
     """Delay line (only when configured) and amplifier: the voltage applied from sample ``k``."""
     if s[S_DELAY] > 0.0:
@@ -50,7 +50,7 @@ def integrate(x, v, h, substeps, plant):
     return th, al, thd, ald
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def sample_control(k, n, t, x, filt, cstate, state, plant, c, pm, s, T, ring, met):
     """The discrete part of sample ``k`` of ``n`` at time ``t``: measure, control, hold length,
     delay and amplifier, metrics.  Returns ``(filt, cstate, state, v, h, mode)``: the new
@@ -66,7 +66,7 @@ def sample_control(k, n, t, x, filt, cstate, state, plant, c, pm, s, T, ring, me
     return filt, cstate, state, v, h, mode
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def closed_loop_sample(k, n, t, x, filt, cstate, state, plant, c, pm, s, T, ring, met,
                        substeps):
     """Everything that happens at sample ``k`` of ``n`` of one run, at time ``t``.

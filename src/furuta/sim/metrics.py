@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT, JIT_INLINE
+from furuta._jit import JIT, JIT_INLINE_NORC
 from furuta.control.supervisor import MODE_BALANCE, MODE_STOPPED, MODE_SWING
 from furuta.layout import Layout
 from furuta.plant.dynamics import wrap
@@ -56,7 +56,7 @@ def metrics_init(met, catch):
     met[M_BAL_TOL] = BALANCE_TOL
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def metrics_update(met, t, x, v, mode, h):
     """Accumulate the run's metrics with sample ``(t, x)``, applied voltage ``v`` held for ``h``."""
     err = abs(wrap(x[1] - np.pi))
@@ -87,7 +87,7 @@ def metrics_update(met, t, x, v, mode, h):
         met[M_X0 + i] = x[i]
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def check_divergence(x, t, met):
     """Mark the run diverged at ``t`` if the state is non-finite or runs away; ``True`` if fine."""
     if (np.isfinite(x[0]) and np.isfinite(x[1]) and abs(x[2]) < RUNAWAY_SPEED

@@ -22,7 +22,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT, JIT_INLINE, JIT_LEAF
+from furuta._jit import JIT, JIT_INLINE, JIT_INLINE_NORC, JIT_LEAF
 from furuta.constants import ENCODER_COUNTS
 from furuta.layout import Layout
 
@@ -201,7 +201,7 @@ def measure(x, s, ss, rng, T, out):
     out[0], out[1], out[2], out[3] = y
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT_INLINE_NORC)
 def delay_command(v, s, ring, k):
     """The command applied at sample ``k``: the one computed ``delay`` samples earlier (0 V
     before the first one arrives).  ``ring`` holds the last ``MAX_DELAY + 1`` commands from
