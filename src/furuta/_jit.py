@@ -40,10 +40,9 @@ JIT = {"cache": True, "error_model": "numpy"}
 #: included, at every call site: the closed-loop kernel spent 52 s of its 62 s first compilation
 #: there on the 2-core development machine (issue 11).  Each such function is also compiled and
 #: cached on its own, so a kernel compiled later (the batch after the single run) loads its
-#: callees from the cache instead of compiling them again.  The IR inliner's machine code is
-#: faster in the batch kernel (about 25 % on one thread on the development machine, median of 8
-#: alternating runs; docs/startup.md): ``FURUTA_INLINE=ir`` selects it, for long sweeps where
-#: throughput matters more than a first compilation about 3 times longer.
+#: callees from the cache instead of compiling them again.  ``FURUTA_INLINE=ir`` selects numba's
+#: inliner again (its own cache folder): its machine code is about as fast, its first
+#: compilation about 3 times longer (docs/startup.md).
 INLINE = inline_mode()
 JIT_INLINE = {**JIT, "forceinline": True} if INLINE == "llvm" else {**JIT, "inline": "always"}
 #: numba's reference counting (``_nrt``) off, for a function that takes arrays from its caller
