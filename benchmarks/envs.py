@@ -13,6 +13,9 @@ drawn beforehand (uniform in [-1, 1]; a lane that ends is reset as the environme
   steps per env step), ideal plant, on all numba threads and on one (target on 2 cores: at least
   1e6 env steps/s with 1024 lanes); then with ``fidelity="realistic", randomize=True``
   (Coulomb friction: a libm ``tanh`` per joint and RK4 stage, no SIMD);
+* ``per call``: for the ideal vector environment on one thread, the CPU time of one call of the
+  compiled kernel (every lane stepping) and of one whole ``step`` with random actions, best of
+  5 (the steadiest figures on a shared machine: they count only this process's time on a core);
 * ``sb3``: the stable-baselines3 adapter, if stable-baselines3 is installed.
 
 Each figure is given per second of wall time and per second of the process's CPU time (the
@@ -118,6 +121,29 @@ def vector(envs, actions):
     return run
 
 
+def per_call(envs, actions, repeats: int = 5, calls: int = 200) -> tuple[float, float]:
+    """CPU seconds of one kernel call with every lane stepping, and of one ``step``."""
+    from furuta.envs.kernel import IO_ACT, IO_MODE, STEP
+
+    lanes = envs.unwrapped._lanes  # noqa: SLF001 -- the kernel alone, for the breakdown
+    envs.reset(seed=0)
+    kernel = step = float("inf")
+    for _ in range(repeats):
+        lanes.io[IO_ACT] = 0.0
+        c0 = time.process_time()
+        for _ in range(calls):
+            lanes.io[IO_MODE] = STEP
+            lanes.run()
+        kernel = min(kernel, (time.process_time() - c0) / calls)
+    envs.reset(seed=0)
+    for _ in range(repeats):
+        c0 = time.process_time()
+        for i in range(calls):
+            envs.step(actions[i % len(actions)])
+        step = min(step, (time.process_time() - c0) / calls)
+    return kernel, step
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=2.0, help="length of one timed run [s]")
@@ -158,6 +184,11 @@ def main(argv=None) -> int:
             rate = best_rate(vector(envs, vacts), sec, rep)
             line(f"{label}, {t} thread{'s' if t > 1 else ''}", rate)
         numba.set_num_threads(threads)
+    numba.set_num_threads(1)
+    kernel, step = per_call(gym.make_vec("furuta/SwingUp-v0", num_envs=n), vacts)
+    numba.set_num_threads(threads)
+    print(f"  per call, ideal, 1 thread: kernel {kernel * 1e3:.3f} ms, whole step "
+          f"{step * 1e3:.3f} ms (CPU time, best of 5)")
 
     if not args.skip_sb3:
         try:

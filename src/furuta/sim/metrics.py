@@ -121,35 +121,37 @@ class Metrics(dict):
             raise AttributeError(key) from None
 
 
-def metrics_dict(met: np.ndarray) -> Metrics:
-    """The metrics of one run (a :class:`Metrics` record of plain JSON-serialisable values)."""
+def _finite_or_none(v: float) -> float | None:
+    return v if math.isfinite(v) else None
 
-    def num(v: float):
-        return None if not math.isfinite(v) else float(v)
 
-    t_end = float(met[M_T_END])
-    status = STATUS_NAMES[int(met[M_STATUS])]
-    balanced = bool(status == "ok" and t_end >= BALANCE_WINDOW
-                    and met[M_LAST_BAD] <= t_end - BALANCE_WINDOW + 1e-9)
-    # a diverged run's states are not physical (non-finite or faster than RUNAWAY_SPEED), so
-    # nothing it passed through counts as a catch, not even an "upright" garbage start
-    caught = None if status == "diverged" else num(met[M_CAUGHT])
+def metrics_dict(met) -> Metrics:
+    """The metrics of one run (a :class:`Metrics` record of plain JSON-serialisable values)
+    from its ``N_MET`` floats (an array or a list)."""
+    m = met.tolist() if isinstance(met, np.ndarray) else [float(v) for v in met]
+    t_end = m[M_T_END]
+    status = STATUS_NAMES[int(m[M_STATUS])]
+    balanced = (status == "ok" and t_end >= BALANCE_WINDOW
+                and m[M_LAST_BAD] <= t_end - BALANCE_WINDOW + 1e-9)
+    sum_v2 = m[M_SUM_V2]
     return Metrics(
         status=status,
-        caught_at=caught,
+        # a diverged run's states are not physical (non-finite or faster than RUNAWAY_SPEED),
+        # so nothing it passed through counts as a catch, not even an "upright" garbage start
+        caught_at=None if status == "diverged" else _finite_or_none(m[M_CAUGHT]),
         balanced=balanced,
-        max_abs_theta=float(met[M_MAX_TH]),
-        peak_abs_voltage=float(met[M_PEAK_V]),
+        max_abs_theta=m[M_MAX_TH],
+        peak_abs_voltage=m[M_PEAK_V],
         # None only if V^2 overflowed (|V| > 1e154 on a diverging run): strict JSON has no inf
-        rms_voltage=num(math.sqrt(met[M_SUM_V2] / t_end)) if t_end > 0 else 0.0,
-        energy_v2=num(met[M_SUM_V2]),
-        swings=int(met[M_SWINGS]),
-        final_state=[float(v) for v in met[M_X0:M_X0 + 4]],
+        rms_voltage=_finite_or_none(math.sqrt(sum_v2 / t_end)) if t_end > 0 else 0.0,
+        energy_v2=_finite_or_none(sum_v2),
+        swings=int(m[M_SWINGS]),
+        final_state=m[M_X0:M_X0 + 4],
         t_end=t_end,
-        arm_limit_at=num(met[M_STOP_T]),
-        diverged_at=num(met[M_DIV_T]),
-        catches=int(met[M_CATCHES]),
-        falls=int(met[M_FALLS]),
+        arm_limit_at=_finite_or_none(m[M_STOP_T]),
+        diverged_at=_finite_or_none(m[M_DIV_T]),
+        catches=int(m[M_CATCHES]),
+        falls=int(m[M_FALLS]),
     )
 
 
