@@ -147,9 +147,9 @@ def integrate_lanes(lo, hi, P, io, sub, S):
     """The hold interval of the stepping lanes among ``lo .. hi - 1`` (none with Coulomb
     friction), :data:`CHUNK` lanes at a time.  A chunk's states are copied to the scratch
     block ``S`` (``(N_SCRATCH, CHUNK)``, the caller's), so the loop over its lanes has no
-    branches and no calls and compiles to SIMD instructions; the plants are read in place.  A
-    lane that does not step integrates in the scratch block too, but its state is not written
-    back."""
+    branches and no calls and compiles to SIMD instructions (as many 4-wide multiplications as
+    when the block was allocated here); the plants are read in place.  A lane that does not
+    step integrates in the scratch block too, but its state is not written back."""
     TH, AL, TD, AD, V, HS = S[0], S[1], S[2], S[3], S[4], S[5]
     for c0 in range(lo, hi, CHUNK):
         c = min(CHUNK, hi - c0)

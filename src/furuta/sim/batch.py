@@ -150,7 +150,7 @@ def run_groups(first, stride, order, bounds, x0, plants, ctrls, sens, seeds, per
     CST = np.zeros((LANES, N_CSTATE))
     STATE = np.zeros(LANES, dtype=np.uint64)
     RING = np.zeros((LANES, N_SSTATE))
-    MET = np.zeros((LANES, N_MET))  # this thread's own rows: no shared reference counts
+    MET = np.zeros((LANES, N_MET))  # this thread's own rows, copied to ``out`` per group
     P = np.zeros((N_PLANT, LANES))
     active = np.ones(LANES, dtype=np.bool_)
     rng = np.zeros(1, dtype=np.uint64)
