@@ -14,9 +14,13 @@ from numba import njit
 from furuta import Params, simulate
 from furuta import control as ctl
 from furuta import plant as m
+from furuta._jit import INLINE
 from furuta.control.registry import build_controller
 from furuta.control.supervisor import N_CTRL
+from furuta.envs.kernel import env_lanes, integrate_lanes, lane_state, reward_of
 from furuta.plant.dynamics import plant_array
+from furuta.plant.energy import pendulum_energy
+from furuta.sim import batch, loop, metrics, sensors
 from furuta.sim._tuples import row_tuple
 from furuta.sim.batch import LANES, lane_groups, lane_plant, metrics_table, run_batch
 from furuta.sim.metrics import N_MET
@@ -227,3 +231,21 @@ def test_batch_result_table_and_records_agree_with_the_single_runs():
     assert res.success_rate() == np.mean([m["balanced"] for m in singles])
     fig = res.plot()
     assert "of 3 caught" in fig.axes[0].get_title()
+
+
+def test_the_hot_path_is_compiled_without_reference_counting():
+    """numba's reference counting is off in the hot functions that take arrays (an atomic
+    increment and decrement per array argument and view: a fifth of the batch kernel's time when
+    it was on, docs/startup.md).  Such a function cannot allocate (numba refuses to compile
+    it), so this guards the speed only: a change that turns it back on shows up here, not just
+    in the benchmarks."""
+    kernels = [batch.run_lanes, env_lanes]
+    inlined = [loop.sample_control, loop.closed_loop_sample, loop.actuate,
+               sensors.delay_command, metrics.metrics_update, metrics.check_divergence,
+               batch.lane_plant, integrate_lanes, lane_state, reward_of]
+    for fn in kernels + (inlined if INLINE == "llvm" else []):
+        assert fn.targetoptions.get("_nrt") is False, fn.py_func.__qualname__
+    # and the functions Python calls on whole arrays keep it (they return new arrays)
+    assert pendulum_energy.targetoptions.get("_nrt", True) is not False
+    e = pendulum_energy(np.array([0.0, np.pi]), np.zeros(2), plant_array(Params()))
+    assert e.shape == (2,) and e[1] > e[0]
