@@ -127,8 +127,8 @@ def _finite_or_none(v: float) -> float | None:
 
 def metrics_dict(met) -> Metrics:
     """The metrics of one run (a :class:`Metrics` record of plain JSON-serialisable values)
-    from its ``N_MET`` floats (an array or a list)."""
-    m = met.tolist() if isinstance(met, np.ndarray) else [float(v) for v in met]
+    from its ``N_MET`` floats (an array, or a list of Python floats as ``tolist`` gives)."""
+    m = met.tolist() if isinstance(met, np.ndarray) else met
     t_end = m[M_T_END]
     status = STATUS_NAMES[int(m[M_STATUS])]
     balanced = (status == "ok" and t_end >= BALANCE_WINDOW
