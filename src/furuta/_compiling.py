@@ -8,15 +8,23 @@ line says what is compiled, that it happens once and about how long it takes; a 
 gives the time it took.  The lines go to the stream set by :func:`notify_compilations` (the
 command line sets standard error when it is a terminal); scripts and the library stay silent
 unless they ask.
+
+Processes that share the compiled-code cache (the two processes of ``furuta reproduce``, Dask
+workers on one machine) would each compile a kernel that none of them has in the cache yet.
+:func:`first_call` therefore holds a lock file in the cache folder, one per kernel, while a
+first call runs: a second process that needs the same kernel waits for the first one's
+compilation and then loads it from the cache.  A lock that stays taken longer than
+:data:`LOCK_WAIT_S` (a stopped process) is given up, and the process compiles on its own.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from typing import TextIO
 
 #: how the hot compiled functions are inlined (``FURUTA_INLINE``, :data:`furuta._jit.JIT_INLINE`):
@@ -56,6 +64,11 @@ def notify_compilations(stream: TextIO | None) -> None:
     _STREAM[0] = stream
 
 
+def compilation_notices() -> bool:
+    """Whether the compilation notices are on in this process."""
+    return _STREAM[0] is not None
+
+
 @contextmanager
 def first_call(what: str, *, kernel=None, stream: TextIO | None = None,
                after_s: float = NOTICE_AFTER_S) -> Iterator[None]:
@@ -63,8 +76,76 @@ def first_call(what: str, *, kernel=None, stream: TextIO | None = None,
     process: announce it on ``stream`` (default: the one set by :func:`notify_compilations`)
     if it lasts longer than ``after_s``.  With ``kernel`` (its dispatcher), nothing happens once
     it has a compiled signature in this process."""
-    out = stream if stream is not None else _STREAM[0]
-    if out is None or (kernel is not None and kernel.signatures):
+    if kernel is not None and kernel.signatures:
+        yield
+        return
+    with ExitStack() as stack:
+        stack.enter_context(compile_lock(what))
+        stack.enter_context(_notice(what, stream if stream is not None else _STREAM[0],
+                                    after_s))
+        yield
+
+
+#: seconds a first call waits for another process's compilation of the same kernel
+LOCK_WAIT_S = 300.0
+#: the compile locks this process holds (a first call inside another takes no second lock, so
+#: two processes cannot wait for each other)
+_HELD: list[str] = []
+
+
+@contextmanager
+def compile_lock(what: str, *, wait_s: float | None = None,
+                 folder: str | None = None) -> Iterator[bool]:
+    """Hold the lock file of kernel ``what`` in the cache folder (``folder``; default numba's
+    cache folder) while the body runs, waiting up to ``wait_s`` (default :data:`LOCK_WAIT_S`)
+    for another process that holds it.  Yields whether the lock is held: not where there is
+    no cache folder or no ``fcntl`` (Windows), inside another compile lock, or after the
+    wait ran out."""
+    if folder is None:
+        import numba  # already imported by the caller, which holds compiled code
+
+        folder = numba.config.CACHE_DIR
+    try:
+        import fcntl  # POSIX only
+    except ImportError:
+        fcntl = None
+    if not folder or fcntl is None or _HELD:
+        yield False
+        return
+    name = os.path.join(folder, ".compiling-" + re.sub(r"[^a-z0-9]+", "-", what.lower()))
+    try:
+        fd = os.open(name, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:
+        yield False
+        return
+    try:
+        deadline = time.monotonic() + (LOCK_WAIT_S if wait_s is None else wait_s)
+        held = False
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                held = True
+                break
+            except OSError:
+                if time.monotonic() >= deadline:
+                    break
+                time.sleep(0.05)
+        if held:
+            _HELD.append(what)
+        try:
+            yield held
+        finally:
+            if held:
+                _HELD.remove(what)
+    finally:
+        os.close(fd)  # closing the file releases the lock
+
+
+@contextmanager
+def _notice(what: str, out: TextIO | None, after_s: float) -> Iterator[None]:
+    """The two lines of :func:`first_call` on ``out`` if the body lasts longer than
+    ``after_s``."""
+    if out is None:
         yield
         return
     shown = threading.Event()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -36,6 +37,10 @@ def register(subparsers) -> None:
                    help="hardware realism of the qube-servo-2 runs: ideal (default) or realistic")
     p.add_argument("--quick", action="store_true",
                    help="low-resolution PNG only and a 6-frame animation (for tests)")
+    p.add_argument("--jobs", default=None, metavar="N",
+                   help="processes: 1 runs every experiment in this one, 2 (the default on a "
+                        "machine with 2 or more cores) splits them between two; the files "
+                        "are the same")
     add_preset_file_option(p)  # the parameters of the qube-servo-2 (hardware-like) runs
     p.set_defaults(func=cmd_reproduce, validate=validate_reproduce)
 
@@ -43,7 +48,7 @@ def register(subparsers) -> None:
 def validate_reproduce(args) -> SimpleNamespace:
     """The selection, the plant, the fidelity and the output folder (not created yet)."""
     if args.list:
-        for dest in ("only", "out", "plant", "fidelity", "quick"):
+        for dest in ("only", "out", "plant", "fidelity", "quick", "jobs"):
             if given(args, dest):
                 raise CLIError(f"--{dest} has no effect with --list (which only lists the "
                                "experiments): leave one of them out")
@@ -56,7 +61,21 @@ def validate_reproduce(args) -> SimpleNamespace:
     if args.fidelity not in FIDELITY:
         raise CLIError(f"unknown fidelity {args.fidelity!r}; choose from {', '.join(FIDELITY)}")
     check_output_folder(args.out, parents=True)
-    return SimpleNamespace(names=names)
+    return SimpleNamespace(names=names, jobs=_jobs(args.jobs))
+
+
+def _jobs(raw: str | None) -> int:
+    """``--jobs``: 1 or 2 (more runs as 2: the experiments form two lanes); by default 2 on a
+    machine with at least two cores."""
+    if raw is None:
+        return 2 if (os.cpu_count() or 1) >= 2 else 1
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise CLIError(f"--jobs must be a positive whole number, got {raw!r}")
+    return min(n, 2)
 
 
 def cmd_reproduce(args, plan: SimpleNamespace) -> int:
@@ -73,8 +92,12 @@ def cmd_reproduce(args, plan: SimpleNamespace) -> int:
     t0 = time.perf_counter()
     print(f"furuta reproduce: {len(names)} experiment(s) -> {out}/")
     hardware = get_preset(args.preset) if getattr(args, "preset", None) else None
-    ctx = reproduce(out, names, plant=args.plant, fidelity=args.fidelity, quick=args.quick,
-                    say=lambda s: print(s, flush=True), hardware_params=hardware)
+    try:
+        ctx = reproduce(out, names, plant=args.plant, fidelity=args.fidelity, quick=args.quick,
+                        say=lambda s: print(s, flush=True), hardware_params=hardware,
+                        jobs=plan.jobs)
+    except ReproduceError as exc:
+        raise CLIError(str(exc)) from None
     if "comparison" in ctx.tables:
         tab = ctx.tables["comparison"]
         print()

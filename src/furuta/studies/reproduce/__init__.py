@@ -24,11 +24,14 @@ Python or ``furuta reproduce`` from the shell.
 from __future__ import annotations
 
 import importlib
+import os
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from furuta._compiling import compilation_notices
 from furuta.studies.reproduce.common import Context, ensure_dir
 
 
@@ -86,24 +89,58 @@ def render(ctx: Context, name: str) -> None:
     ctx.rendered.add(name)
 
 
+def run_one(ctx: Context, name: str, i: int, total: int) -> None:
+    """Experiment ``name``, the ``i``-th of ``total``, with its two progress lines."""
+    t0 = time.perf_counter()
+    n_files = len(ctx.files)
+    ctx.say(f"[{i}/{total}] {name:<10} {EXPERIMENTS[name].title} ...")
+    render(ctx, name)
+    ctx.say(f"      {name} done in {time.perf_counter() - t0:.1f} s, "
+            f"{len(ctx.files) - n_files} files")
+
+
 def reproduce(out: str | Path = "results", only: Sequence[str] | None = None, *,
               plant: str = "paper", fidelity: str = "ideal", quick: bool = False,
-              say: Callable[[str], None] = print, hardware_params=None) -> Context:
+              say: Callable[[str], None] = print, hardware_params=None,
+              jobs: int = 1) -> Context:
     """Run the selected experiments and write their outputs to ``out``; returns the context.
-    ``hardware_params`` replaces the qube-servo-2 preset of the hardware-like runs."""
+    ``hardware_params`` replaces the qube-servo-2 preset of the hardware-like runs.  With
+    ``jobs=2`` a second process runs part of the experiments (:mod:`.parallel`; the files are
+    the same); ``jobs=1`` runs everything here."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ReproduceError(f"jobs must be a positive integer, got {jobs!r}")
     names = select(only)
     out = Path(out)
     ensure_dir(out)
-    ctx = Context(out=out, plant=plant, fidelity=fidelity, quick=quick, say=say,
-                  hardware_params=hardware_params)
+    settings = dict(out=out, plant=plant, fidelity=fidelity, quick=quick,
+                    hardware_params=hardware_params)
+    lock = threading.Lock()
+
+    def say_locked(s: str) -> None:  # the second process's lines come from another thread
+        with lock:
+            say(s)
+
+    ctx = Context(say=say_locked, **settings)
+    index = {name: i for i, name in enumerate(names, 1)}
     t_start = time.perf_counter()
-    for i, name in enumerate(names, 1):
-        t0 = time.perf_counter()
-        n_files = len(ctx.files)
-        say(f"[{i}/{len(names)}] {name:<10} {EXPERIMENTS[name].title} ...")
-        render(ctx, name)
-        say(f"      done in {time.perf_counter() - t0:.1f} s, "
-            f"{len(ctx.files) - n_files} files")
+    from furuta.studies.reproduce.parallel import SecondLane, merge, split  # needs this package
+
+    first, second, last = split(names) if jobs > 1 and os.name == "posix" else (names, [], [])
+    if not first or not second:
+        first, second, last = names, [], []
+    if second:
+        say_locked(f"a second process runs {', '.join(second)}")
+        with SecondLane(settings, second, index, len(names), say_locked,
+                        notices=compilation_notices()) as lane:
+            for name in first:
+                run_one(ctx, name, index[name], len(names))
+            for name, delta in lane.wait():
+                merge(ctx, name, delta)
+    else:
+        for name in first:
+            run_one(ctx, name, index[name], len(names))
+    for name in last:
+        run_one(ctx, name, index[name], len(names))
     ctx.timings["total"] = time.perf_counter() - t_start
     return ctx
 
