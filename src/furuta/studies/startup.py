@@ -38,7 +38,22 @@ FIGURES = {
                                      15.0),
     "sweep_2000x10s_s": ("later furuta sweep, 2000 runs x 10 s", 1.5),
     "first_reproduce_s": ("first furuta reproduce (empty cache)", 45.0),
+    "numba_floor_s": ("floor: import numba, call one cached function (no furuta)", None),
 }
+
+#: the floor of any process that runs numba-compiled code: numba's import and its set-up on the
+#: first call of a cached function, for a one-line function (run with its own cache folder)
+FLOOR_SCRIPT = """
+from numba import njit
+
+
+@njit(cache=True)
+def one(x):
+    return x + 1.0
+
+
+one(1.0)
+"""
 
 
 def _furuta() -> list[str]:
@@ -119,6 +134,15 @@ def run_startup(*, cold: bool = True, reproduce: bool = False, repeat: int = 3,
             _timed(base + SIMULATE, benv, tmp)  # warm-up: fills this build's cache
             _timed(base + FIRST_SWEEP + ["--out", str(Path(tmp) / f"warm-up-{b}")], benv, tmp)
         say(_row("import_cli_s", res))
+        floor = Path(tmp) / "floor"
+        floor.mkdir()
+        (floor / "floor.py").write_text(FLOOR_SCRIPT)
+        fenv = {**env, "NUMBA_CACHE_DIR": str(floor / "cache")}
+        cmd = [sys.executable, str(floor / "floor.py")]
+        _timed(cmd, fenv, tmp)  # compiles and caches the function
+        res["this"]["numba_floor_s"] = round(min(_timed(cmd, fenv, tmp)
+                                                 for _ in range(repeat)), 3)
+        say(_row("numba_floor_s", res))
         run("simulate_s", SIMULATE)
         run("sweep_2000x10s_s", BIG_SWEEP + ["--out", "{out}"])
     out: dict = {"machine": machine(), **res["this"]}
@@ -130,6 +154,7 @@ def run_startup(*, cold: bool = True, reproduce: bool = False, repeat: int = 3,
 
 def _row(key: str, res: dict) -> str:
     label, target = FIGURES[key]
-    cells = [f"{res[b][key]:7.2f} s" for b in ("baseline", "this") if b in res]
+    cells = [f"{res[b][key]:7.2f} s" if key in res[b] else " " * 9
+             for b in ("baseline", "this") if b in res]
     tgt = f"<= {target:g} s" if target is not None else ""
     return f"{label:56s} {'  '.join(cells)}  {tgt}"
