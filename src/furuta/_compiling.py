@@ -126,10 +126,12 @@ def compile_lock(what: str, *, wait_s: float | None = None,
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 held = True
                 break
-            except OSError:
+            except BlockingIOError:  # another process holds it
                 if time.monotonic() >= deadline:
                     break
                 time.sleep(0.05)
+            except OSError:  # a file system without locks: compile without one
+                break
         if held:
             _HELD.append(what)
         try:
