@@ -13,7 +13,7 @@ import pytest
 
 from furuta._compiling import compile_lock
 from furuta.cli import main
-from furuta.studies.reproduce import EXPERIMENTS, ReproduceError, reproduce
+from furuta.studies.reproduce import EXPERIMENTS, ReproduceError, parallel, reproduce
 from furuta.studies.reproduce.parallel import LAST, SECOND_LANE, SecondLane, second_lane, split
 
 
@@ -61,6 +61,19 @@ def test_two_processes_write_the_files_of_one(tmp_path):
     assert lines[0] == "a second process runs section3"
     assert any(s.startswith("[2/2] section3") for s in lines)  # the second process's progress
     assert any(s.strip().startswith("section3 done in") for s in lines)
+
+
+def test_without_a_second_interpreter_one_process_runs_everything(tmp_path, monkeypatch):
+    def no_process(*args, **kwargs):
+        raise FileNotFoundError(2, "No such file or directory")
+
+    monkeypatch.setattr(parallel.subprocess, "Popen", no_process)
+    lines: list[str] = []
+    ctx = reproduce(tmp_path, ["fig3", "section3"], quick=True, say=lines.append, jobs=2)
+    assert lines[:2] == ["a second process runs section3",
+                         "cannot start it (No such file or directory): this process runs them"]
+    assert ctx.rendered == {"fig3", "section3"}
+    assert any(f.startswith("sec3_") for f in ctx.files)
 
 
 def test_an_error_in_the_second_process_names_the_experiment():

@@ -28,6 +28,7 @@ import os
 import threading
 import time
 from collections.abc import Callable, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,17 +129,21 @@ def reproduce(out: str | Path = "results", only: Sequence[str] | None = None, *,
     first, second, last = split(names) if jobs > 1 and os.name == "posix" else (names, [], [])
     if not first or not second:
         first, second, last = names, [], []
-    if second:
-        say_locked(f"a second process runs {', '.join(second)}")
-        with SecondLane(settings, second, index, len(names), say_locked,
-                        notices=compilation_notices()) as lane:
-            for name in first:
-                run_one(ctx, name, index[name], len(names))
-            for name, delta in lane.wait():
-                merge(ctx, name, delta)
-    else:
+    with ExitStack() as stack:
+        lane = None
+        if second:
+            say_locked(f"a second process runs {', '.join(second)}")
+            try:
+                lane = stack.enter_context(SecondLane(settings, second, index, len(names),
+                                                      say_locked, compilation_notices()))
+            except OSError as exc:  # no second interpreter here
+                say_locked(f"cannot start it ({exc.strerror or exc}): this process runs them")
+                first, last = names, []
         for name in first:
             run_one(ctx, name, index[name], len(names))
+        if lane is not None:
+            for name, delta in lane.wait():
+                merge(ctx, name, delta)
     for name in last:
         run_one(ctx, name, index[name], len(names))
     ctx.timings["total"] = time.perf_counter() - t_start

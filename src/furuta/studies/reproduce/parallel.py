@@ -139,6 +139,9 @@ class SecondLane:
         try:
             self.proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE,
                                          pass_fds=(w,))
+        except BaseException:
+            os.close(r)
+            raise
         finally:
             os.close(w)
         self.pipe = os.fdopen(r, "rb")
