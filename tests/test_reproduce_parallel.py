@@ -3,6 +3,8 @@ errors and early stops of the second process, and the compile lock the processes
 
 from __future__ import annotations
 
+import os
+import pickle
 import re
 import subprocess
 import sys
@@ -94,7 +96,29 @@ def test_the_second_process_is_stopped_when_this_one_fails(tmp_path):
         with SecondLane(settings, ["section4"], {"section4": 1}, 1, lambda s: None,
                         notices=False) as lane:
             raise RuntimeError("stop")
-    assert lane.proc.poll() is not None and lane.proc.returncode != 0  # terminated
+    assert lane.proc.poll() == 1  # it stopped: its input ended (child_main)
+
+
+def test_the_second_process_stops_when_its_input_ends(tmp_path):
+    """The first process keeps the second's standard input open: when the first ends in any
+    way (here: the input closes before any experiment is done), the second stops too."""
+    r, w = os.pipe()
+    proc = subprocess.Popen([sys.executable, "-c", parallel._CHILD], stdin=subprocess.PIPE,
+                            pass_fds=(w,))
+    os.close(w)
+    settings = {"out": tmp_path, "quick": True}
+    proc.stdin.write(pickle.dumps((w, settings, ["section4"], {"section4": 1}, 1, False)))
+    proc.stdin.close()
+    assert proc.wait(timeout=120) == 1  # a bound on a hang, not a timing assertion
+    with os.fdopen(r, "rb") as pipe:
+        msgs = []
+        while True:
+            try:
+                msgs.append(pickle.load(pipe))
+            except EOFError:
+                break
+    assert not any(m[0] == "done" for m in msgs)
+    assert not list(tmp_path.glob(".tmp-*"))  # interrupted cleanly: no temporary file left
 
 
 def test_cli_jobs(tmp_path, capsys):

@@ -17,17 +17,20 @@ records, tables, file names and timings), back through a pipe; this process merg
 its :class:`~furuta.studies.reproduce.common.Context` in the order of the registry.  When both
 processes need the closed-loop kernel on an empty cache, the second waits for the first's
 compilation (:func:`furuta._compiling.compile_lock`) instead of compiling it again.  If this
-process stops (an error, Ctrl-C), the second one is terminated; an error in the second one is
-raised here as a :class:`~furuta.studies.reproduce.ReproduceError` naming the experiment.
+process stops (an error, Ctrl-C) or is killed, the second one sees its input end and stops
+(:func:`child_main`); an error in the second one is raised here as a
+:class:`~furuta.studies.reproduce.ReproduceError` naming the experiment.
 """
 
 from __future__ import annotations
 
+import _thread
 import os
 import pickle
 import subprocess
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -102,16 +105,44 @@ def second_lane(send: Callable[[tuple], None], settings: dict, names: list[str],
         send(("end",))
 
 
+#: seconds the second process has to stop cleanly once the first one has ended (then it exits)
+STOP_GRACE_S = 10.0
+
+
 def child_main() -> None:
     """The second process's entry: its arguments come pickled on standard input, with the
-    number of the pipe its messages go to."""
+    number of the pipe its messages go to.  The first process keeps standard input open while
+    it runs: when the input ends (the first process ended in any way, even killed, or stops
+    this one), the experiment under way is interrupted as by Ctrl-C, so that no temporary file
+    is left behind, and the process exits with code 1."""
     fd, *args = pickle.load(sys.stdin.buffer)
-    with os.fdopen(fd, "wb") as pipe:
-        def send(msg: tuple) -> None:
-            pickle.dump(msg, pipe)
-            pipe.flush()
+    stop = threading.Event()
 
-        second_lane(send, *args)
+    def watch() -> None:
+        # the raw descriptor, not sys.stdin: a daemon thread blocked on a buffered reader's
+        # lock aborts the interpreter's shutdown
+        while os.read(0, 4096):  # b"" when the first process closes the pipe or ends
+            pass
+        stop.set()
+        _thread.interrupt_main()
+        time.sleep(STOP_GRACE_S)
+        os._exit(1)  # still busy (in compiled code): stop now
+
+    try:
+        with os.fdopen(fd, "wb") as pipe:
+            def send(msg: tuple) -> None:
+                try:
+                    pickle.dump(msg, pipe)
+                    pipe.flush()
+                except OSError:  # the first process is gone: nobody to tell
+                    pass
+
+            threading.Thread(target=watch, name="furuta-reproduce-parent", daemon=True).start()
+            second_lane(send, *args)
+    except KeyboardInterrupt:  # from watch(), or Ctrl-C on the terminal
+        pass
+    if stop.is_set():
+        os._exit(1)
 
 
 #: the second process: a fresh interpreter that imports this module only (not the caller's
@@ -147,7 +178,7 @@ class SecondLane:
         self.pipe = os.fdopen(r, "rb")
         try:
             self.proc.stdin.write(pickle.dumps((w, *self.args)))
-            self.proc.stdin.close()
+            self.proc.stdin.flush()  # kept open: its end tells the process to stop
         except BrokenPipeError:
             pass  # the process ended at once: its exit code says why
         self.thread.start()
@@ -182,8 +213,14 @@ class SecondLane:
         return self.done
 
     def __exit__(self, *exc) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-        self.proc.wait()
+        try:
+            self.proc.stdin.close()  # a process still at work stops (child_main)
+        except OSError:
+            pass
+        try:
+            self.proc.wait(timeout=STOP_GRACE_S + 5.0)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
         self.thread.join(timeout=1.0)
         self.pipe.close()
