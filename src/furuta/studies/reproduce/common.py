@@ -46,6 +46,14 @@ ANALYSIS = "paper-undamped"  # preset where the paper's analysis assumes no damp
 CSV_STRIDE = 5  # CSV files keep every 5th sample (200 Hz), plenty for 1.7 Hz swings
 
 
+def columns(r: Result) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(theta, alpha, theta', alpha')`` of a run as contiguous arrays (copies).  numba compiles
+    a function once per array layout, and a column of ``r.x`` is a strided view: passing the
+    columns contiguous lets the energy functions of ``section4`` and ``fig6_8`` share one
+    compilation with the grids and the other contiguous arrays they are called with."""
+    return tuple(np.ascontiguousarray(r.x[:, i]) for i in range(4))
+
+
 def sign_corrected(kappa: float) -> float:
     """The sign-corrected gain: kappa -> -kappa (the sign that pumps energy on eq. 1)."""
     return -kappa

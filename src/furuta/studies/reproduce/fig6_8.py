@@ -26,6 +26,7 @@ from furuta.control.supervisor import MODE_SWING
 from furuta.studies.reproduce.common import (
     HARDWARE,
     column_titles,
+    columns,
     figure,
     mirror_to_positive,
     plot_stride,
@@ -53,11 +54,12 @@ def predicted_error(theta_dot: np.ndarray, alpha: np.ndarray, k_theta: float, pm
 def energy_rate_terms(r, kappa: float, pm) -> dict[str, np.ndarray]:
     """``H̃e`` (21) from the true alpha'' and its pieces, per sample of a run."""
     aldd = r.alpha_ddot()
+    _, alpha, theta_dot, _ = columns(r)
     return {
-        "error": tecs.energy_rate_error(r.alpha, aldd, kappa, pm),
-        "rate": tecs.total_energy_rate(r.alpha, aldd, pm),
-        "desired": tecs.desired_energy_rate(r.alpha, kappa, pm),
-        "predicted": predicted_error(r.x[:, 2], r.alpha, K_THETA, pm),
+        "error": tecs.energy_rate_error(alpha, aldd, kappa, pm),
+        "rate": tecs.total_energy_rate(alpha, aldd, pm),
+        "desired": tecs.desired_energy_rate(alpha, kappa, pm),
+        "predicted": predicted_error(theta_dot, alpha, K_THETA, pm),
     }
 
 

@@ -34,7 +34,7 @@ from furuta.control.astrom import astrom_accel
 from furuta.control.feedback_linearization import fl_voltage
 from furuta.control.registry import DEFAULT_GAINS
 from furuta.plant.dynamics import LP, LR, MP, VMAX, G
-from furuta.studies.reproduce.common import ANALYSIS, figure, plot_stride, run
+from furuta.studies.reproduce.common import ANALYSIS, columns, figure, plot_stride, run
 
 KAPPAS = (-1.5, -1.15, 0.0, 1.15, 1.5)
 LEVEL_KAPPAS = (-1.5, 0.0, 1.5)
@@ -139,7 +139,7 @@ def compute(ctx) -> dict:
         sol = solve_ivp(lambda _t, z, k=k: [z[1], -pm[G] * tecs.energy_rate_error(
             z[0], 0.0, k, pm)], (0.0, 5.0), [2.0, 0.0], method="DOP853", rtol=1e-12,
             atol=1e-12)
-        a, ad = sol.y
+        a, ad = np.ascontiguousarray(sol.y)  # contiguous rows (see common.columns)
         ha = tecs.Ha(a, ad, k, pm)
         hp = 0.5 * ad**2 + tecs.Va_printed(a, k, pm)
         inv[k] = {"corrected": float(np.ptp(ha) / abs(ha[0])),
@@ -150,15 +150,16 @@ def compute(ctx) -> dict:
         for rate in (1000.0, 10000.0):
             r = ctx.simulate(run("tecs", preset=ANALYSIS, t_final=10.0, rate=rate, kappa=k,
                                  k_theta=0.0))
-            ha = tecs.Ha(r.alpha, r.x[:, 3], k, pm)
+            _, al, _, ald = columns(r)
+            ha = tecs.Ha(al, ald, k, pm)
             sampled[(k, rate)] = float(np.ptp(ha) / abs(ha[0]))
             if rate == 1000.0:  # eq. (23): law (22) makes H~e vanish
                 aldd = r.alpha_ddot()
                 eq23[k] = {
                     "rms_error": float(np.sqrt(np.mean(
-                        tecs.energy_rate_error(r.alpha, aldd, k, pm) ** 2))),
+                        tecs.energy_rate_error(al, aldd, k, pm) ** 2))),
                     "rms_desired": float(np.sqrt(np.mean(
-                        tecs.desired_energy_rate(r.alpha, k, pm) ** 2)))}
+                        tecs.desired_energy_rate(al, k, pm) ** 2)))}
 
     # 3. energy flow
     amps = np.linspace(0.05, np.pi - CATCH, 60)
@@ -176,15 +177,16 @@ def compute(ctx) -> dict:
     # eq. (18): H_e along (3) against -(Mp Lp Lr / (g J̄)) cos(a) V̄ (printed without the 1/g)
     # (samples before the catch where the voltage is not saturated, so that (2) is realised)
     swing = (up.t < (t_sim or T_FLOW)) & (np.abs(up.voltage) < 0.999 * pm[VMAX])
-    he = tecs.total_energy_rate(up.alpha, up.alpha_ddot(), pm)[swing]
-    vbar = tecs.tecs_vbar(up.alpha, up.x[:, 2], -FLOW_KAPPA, K_THETA, pm)[swing]
+    _, up_al, up_thd, _ = columns(up)
+    he = tecs.total_energy_rate(up_al, up.alpha_ddot(), pm)[swing]
+    vbar = tecs.tecs_vbar(up_al, up_thd, -FLOW_KAPPA, K_THETA, pm)[swing]
     coef = pm[MP] * pm[LP] * pm[LR] / tecs.J_bar(pm)
     eq18 = {"rms_He": float(np.sqrt(np.mean(he**2))), "samples": int(np.sum(swing)),
             "max_err_corrected": float(np.max(np.abs(
                 he + coef / pm[G] * np.cos(up.alpha[swing]) * vbar))),
             "max_err_printed": float(np.max(np.abs(he + coef * np.cos(up.alpha[swing]) * vbar)))}
     H_down = sims[FLOW_KAPPA]
-    Hd = tecs.energy_H(H_down.alpha, H_down.x[:, 3], pm)
+    Hd = tecs.energy_H(*columns(H_down)[1::2], pm)
     pd = preds[FLOW_KAPPA]
     H_pred_end = float(np.interp(T_FLOW - 1.0, pd["t"], pd["H"]))
     H_sim_end = float(np.mean(Hd[(H_down.t >= T_FLOW - 1.5) & (H_down.t <= T_FLOW - 0.5)]))
@@ -242,7 +244,7 @@ def render(ctx, data) -> None:
     A, D = np.meshgrid(aa, dd)
     for j, k in enumerate(LEVEL_KAPPAS, 1):
         ax = axs[0, j]
-        H = tecs.Ha(A, D, k, pm)
+        H = tecs.Ha(A.ravel(), D.ravel(), k, pm).reshape(A.shape)  # the 1-D compilation
         hc = float(tecs.Va(np.pi, k, pm))
         ax.contour(A, D, H / beta, levels=np.linspace(0.1, 6, 14), colors="0.6",
                    linewidths=0.5)
@@ -291,7 +293,7 @@ def render(ctx, data) -> None:
     for k, col in ((FLOW_KAPPA, "tab:red"), (-FLOW_KAPPA, "tab:blue")):
         r = data["sims"][k]
         s = plot_stride(len(r.t))
-        H = tecs.energy_H(r.alpha, r.x[:, 3], pm)
+        H = tecs.energy_H(*columns(r)[1::2], pm)
         if r.metrics["caught_at"] is not None:
             keep = r.t <= r.metrics["caught_at"]
         else:
