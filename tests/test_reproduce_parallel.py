@@ -115,7 +115,7 @@ def test_the_second_process_stops_when_its_input_ends(tmp_path):
         while True:
             try:
                 msgs.append(pickle.load(pipe))
-            except EOFError:
+            except (EOFError, pickle.UnpicklingError):  # the end, or a message cut by the stop
                 break
     assert not any(m[0] == "done" for m in msgs)
     assert not list(tmp_path.glob(".tmp-*"))  # interrupted cleanly: no temporary file left

@@ -4,7 +4,6 @@ through :func:`furuta.cli.check`, which computes nothing."""
 
 from __future__ import annotations
 
-import gc
 import json
 import math
 import os
@@ -13,7 +12,6 @@ import subprocess
 import sys
 import threading
 import time
-import warnings
 
 import numpy as np
 import pytest
@@ -499,12 +497,13 @@ def test_losing_the_cluster_is_an_error_not_a_hang(monkeypatch, lose):
             cluster.close(timeout=5)
         except Exception:  # the scheduler is gone already
             pass
-        # a cluster whose scheduler was closed under it cannot close cleanly and warns when it
-        # is collected: collect it here, not in whichever test the garbage collector picks
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ResourceWarning)
-            cluster = None
-            gc.collect()
+        # a cluster that lost its scheduler or workers under it may not close cleanly, and then
+        # warns "unclosed cluster" whenever it is collected, in whichever later test that is:
+        # there is nothing left to close, so it is marked closed
+        from distributed.core import Status  # distributed is optional (importorskip above)
+
+        if cluster.status != Status.closed:
+            cluster.status = Status.closed
 
 
 def test_the_dry_run_plan_as_json(capsys, tmp_path):
