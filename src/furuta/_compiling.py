@@ -80,9 +80,10 @@ def first_call(what: str, *, kernel=None, stream: TextIO | None = None,
         yield
         return
     with ExitStack() as stack:
-        stack.enter_context(compile_lock(what))
+        # the notice first: waiting for another process's compilation is compiling time too
         stack.enter_context(_notice(what, stream if stream is not None else _STREAM[0],
                                     after_s))
+        stack.enter_context(compile_lock(what))
         yield
 
 
