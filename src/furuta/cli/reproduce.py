@@ -39,8 +39,8 @@ def register(subparsers) -> None:
                    help="low-resolution PNG only and a 6-frame animation (for tests)")
     p.add_argument("--jobs", default=None, metavar="N",
                    help="processes: 1 runs every experiment in this one, 2 (the default on a "
-                        "machine with 2 or more cores) splits them between two; the files "
-                        "are the same")
+                        "machine with 2 or more cores) splits them between two, more counts "
+                        "as 2; the files are the same")
     add_preset_file_option(p)  # the parameters of the qube-servo-2 (hardware-like) runs
     p.set_defaults(func=cmd_reproduce, validate=validate_reproduce)
 
