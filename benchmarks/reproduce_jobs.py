@@ -13,27 +13,13 @@ file (``report.html`` without its table of this run's timings, the one part that
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import shutil
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 from furuta.studies.bench import load_average, machine_line
-
-
-def furuta_exe() -> str:
-    exe = Path(sys.executable).with_name("furuta")
-    return str(exe) if exe.exists() else "furuta"
-
-
-def timed(args: list[str], env: dict) -> float:
-    t0 = time.perf_counter()
-    subprocess.run(args, env=env, check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+from furuta.studies.startup import furuta_command, timed, user_environment
 
 
 def comparable(folder: Path) -> dict[str, bytes]:
@@ -52,9 +38,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="furuta reproduce --quick")
     args = ap.parse_args(argv)
     print(machine_line())
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env = user_environment()
     env.pop("NUMBA_CACHE_DIR", None)
-    base = [furuta_exe(), "reproduce"] + (["--quick"] if args.quick else [])
+    base = furuta_command() + ["reproduce"] + (["--quick"] if args.quick else [])
     print(f"{'round':>5} {'jobs':>4} {'empty cache [s]':>16} {'warm [s]':>9}   load average")
     outs: dict[int, Path] = {}
     with tempfile.TemporaryDirectory(prefix="furuta-bench-") as tmp:
@@ -65,8 +51,8 @@ def main(argv=None) -> int:
                 run_env = {**env, "XDG_CACHE_HOME": str(cache)}
                 out = Path(tmp) / f"out-{r}-{jobs}"
                 cmd = base + ["--jobs", str(jobs), "--out"]
-                cold = timed(cmd + [str(out)], run_env)
-                warm = timed(cmd + [str(out) + "-warm"], run_env)
+                cold = timed(cmd + [str(out)], run_env, tmp)
+                warm = timed(cmd + [str(out) + "-warm"], run_env, tmp)
                 print(f"{r:>5} {jobs:>4} {cold:>16.1f} {warm:>9.1f}   {load_average()}",
                       flush=True)
                 outs[jobs] = out

@@ -56,14 +56,20 @@ one(1.0)
 """
 
 
-def _furuta() -> list[str]:
+def user_environment() -> dict[str, str]:
+    """This process's environment as a user's shell has it: Python writes its ``.pyc`` files
+    (no ``PYTHONDONTWRITEBYTECODE``), as it does for a user."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def furuta_command() -> list[str]:
     """The ``furuta`` console script of this interpreter's environment (``python -m furuta``
     when there is none)."""
     exe = Path(sys.executable).with_name("furuta")
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "furuta"]
 
 
-def _timed(cmd: list[str], env: dict, cwd: str) -> float:
+def timed(cmd: list[str], env: dict, cwd: str) -> float:
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, cwd=cwd, stdout=subprocess.DEVNULL,
                           stderr=subprocess.PIPE, text=True)
@@ -95,8 +101,8 @@ def run_startup(*, cold: bool = True, reproduce: bool = False, repeat: int = 3,
     from furuta.studies.bench import machine  # lazy: start-up of `furuta bench` itself
 
     say = print if progress else (lambda *a, **k: None)
-    base = _furuta()
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    base = furuta_command()
+    env = user_environment()
     builds = {"this": dict(env)}
     if baseline is not None:
         root = check_baseline(baseline)
@@ -113,7 +119,7 @@ def run_startup(*, cold: bool = True, reproduce: bool = False, repeat: int = 3,
                 for i in range(n):
                     args_i = [a.replace("{out}", str(Path(tmp) / f"{b}-{key}-{i}"))
                               for a in args]
-                    times.append(_timed(base + args_i, benv, tmp))
+                    times.append(timed(base + args_i, benv, tmp))
                 res[b][key] = round(min(times), 3)
             say(_row(key, res))
 
@@ -129,18 +135,18 @@ def run_startup(*, cold: bool = True, reproduce: bool = False, repeat: int = 3,
         run("version_s", ["--version"])
         for b, benv in builds.items():
             res[b]["import_cli_s"] = round(min(
-                _timed([sys.executable, "-c", "import furuta.cli"], benv, tmp)
+                timed([sys.executable, "-c", "import furuta.cli"], benv, tmp)
                 for _ in range(repeat)), 3)
-            _timed(base + SIMULATE, benv, tmp)  # warm-up: fills this build's cache
-            _timed(base + FIRST_SWEEP + ["--out", str(Path(tmp) / f"warm-up-{b}")], benv, tmp)
+            timed(base + SIMULATE, benv, tmp)  # warm-up: fills this build's cache
+            timed(base + FIRST_SWEEP + ["--out", str(Path(tmp) / f"warm-up-{b}")], benv, tmp)
         say(_row("import_cli_s", res))
         floor = Path(tmp) / "floor"
         floor.mkdir()
         (floor / "floor.py").write_text(FLOOR_SCRIPT)
         fenv = {**env, "NUMBA_CACHE_DIR": str(floor / "cache")}
         cmd = [sys.executable, str(floor / "floor.py")]
-        _timed(cmd, fenv, tmp)  # compiles and caches the function
-        res["this"]["numba_floor_s"] = round(min(_timed(cmd, fenv, tmp)
+        timed(cmd, fenv, tmp)  # compiles and caches the function
+        res["this"]["numba_floor_s"] = round(min(timed(cmd, fenv, tmp)
                                                  for _ in range(repeat)), 3)
         say(_row("numba_floor_s", res))
         run("simulate_s", SIMULATE)
