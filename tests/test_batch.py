@@ -249,3 +249,43 @@ def test_the_hot_path_is_compiled_without_reference_counting():
     assert pendulum_energy.targetoptions.get("_nrt", True) is not False
     e = pendulum_energy(np.array([0.0, np.pi]), np.zeros(2), plant_array(Params()))
     assert e.shape == (2,) and e[1] > e[0]
+
+
+def test_prefer_wide_vectors_sets_llvms_attribute_and_keeps_every_bit():
+    """:func:`furuta._jit.prefer_wide_vectors` puts LLVM's ``prefer-vector-width`` attribute on
+    the function that calls it (and no other), which then vectorizes with 512-bit registers on
+    a CPU with AVX-512; the results are the same IEEE operations, lane for lane."""
+    import llvmlite.binding as llvm
+    from numba import njit
+
+    from furuta._jit import WIDE_VECTORS, prefer_wide_vectors
+    from furuta.plant.dynamics import rk4_step
+
+    p = tuple(plant_array(Params()))  # frozen into the compiled code: no friction branch
+
+    def narrow(x, v):
+        for i in range(x.shape[1]):
+            x[0, i], x[1, i], x[2, i], x[3, i] = rk4_step(x[0, i], x[1, i], x[2, i], x[3, i],
+                                                          v[i], 1e-3, p)
+
+    def wide(x, v):
+        prefer_wide_vectors()
+        for i in range(x.shape[1]):
+            x[0, i], x[1, i], x[2, i], x[3, i] = rk4_step(x[0, i], x[1, i], x[2, i], x[3, i],
+                                                          v[i], 1e-3, p)
+
+    wide_jit, narrow_jit = njit(wide), njit(narrow)  # not cached: their code is inspected
+    rng = np.random.default_rng(0)
+    x0 = rng.uniform(-3, 3, (4, 37))
+    v = rng.uniform(-10, 10, 37)
+    xs = [x0.copy() for _ in range(3)]
+    wide_jit(xs[0], v)
+    narrow_jit(xs[1], v)
+    narrow(xs[2], v)  # plain Python
+    assert np.array_equal(xs[0], xs[1]) and np.array_equal(xs[0], xs[2])
+    assert not np.array_equal(xs[0], x0)
+    assert WIDE_VECTORS in "".join(wide_jit.inspect_llvm().values())
+    assert WIDE_VECTORS not in "".join(narrow_jit.inspect_llvm().values())
+    if "+avx512f" in llvm.get_host_cpu_features().flatten():
+        assert "zmm" in "".join(wide_jit.inspect_asm().values())
+        assert "zmm" not in "".join(narrow_jit.inspect_asm().values())

@@ -194,3 +194,60 @@ def test_the_lanes_are_gymnasiums_own_sync_vector_env():
             assert np.array_equal(g, w)
         resets += int(np.sum(got[2] | got[3]))
     assert resets >= n
+
+
+def test_the_kernel_makes_the_starts_numpy_makes_from_the_same_draws():
+    """A reset in DRAW mode (the kernel turns five raw PCG64 draws into the start and the noise
+    seed) is bit for bit the reset whose numbers numpy's ``Generator.random`` drew."""
+    from gymnasium.utils import seeding
+
+    from furuta.envs.config import make_config
+    from furuta.envs.kernel import DRAW, IO_MODE, RESET, STEP
+    from furuta.envs.lanes import Lanes
+
+    config = make_config(fidelity="realistic", init="upright")  # noise, so its seed matters
+    banks = [Lanes(config, 8), Lanes(config, 8)]
+    idx = np.array([0, 3, 7])
+    gens = [[seeding.np_random(s)[0] for s in (5, 6, 7)] for _ in banks]
+    for bank, g, in_kernel, mode in zip(banks, gens, (True, False), (DRAW, RESET), strict=True):
+        bank.prepare_resets(idx, g, in_kernel=in_kernel)
+        assert (bank.io[IO_MODE, idx] == mode).all()
+        bank.run()
+        assert (bank.io[IO_MODE, idx] == STEP).all()  # a reset lane steps next
+    assert np.array_equal(banks[0].x, banks[1].x) and banks[0].x[:, idx].any()
+    assert np.array_equal(banks[0].rng, banks[1].rng)
+    assert np.array_equal(banks[0].obs, banks[1].obs)
+    # the starts lie in the configuration's box, and both ways took the same draws
+    low, high = config.init_low[:, None], config.init_high[:, None]
+    assert ((banks[0].x[:, idx] >= low) & (banks[0].x[:, idx] <= high)).all()
+    assert all(a.bit_generator.state == b.bit_generator.state
+               for a, b in zip(*gens, strict=True))
+
+
+def test_the_cut_between_two_threads_follows_the_lag_and_changes_no_result():
+    from furuta.envs.lanes import CUT_STEP
+
+    n, steps, seed = 512, 30, 2
+    acts = np.random.default_rng(4).uniform(-1, 1, (steps, n, 1)).astype(np.float32)
+    envs = gym.make_vec("furuta/SwingUp-v0", num_envs=n)
+    lanes = envs.unwrapped._lanes
+    if len(lanes.groups) != 2:
+        pytest.skip("needs two kernel threads")
+    cut = lanes.groups[0][1]
+    lanes._balance(1e-3, 2e-4)  # the pool's group ended 0.2 ms after this thread's
+    moved = lanes.groups[0][1]
+    assert moved > cut and (moved - cut) % CUT_STEP == 0 and moved - cut <= n // 8
+    for _ in range(50):  # a pool thread always late: this thread takes at most three quarters
+        lanes._balance(1e-3, 1e-3)
+    assert lanes.groups[0][1] <= 3 * n // 4 + CUT_STEP
+    for _ in range(50):
+        lanes._balance(1e-3, -1e-3)
+    assert lanes.groups[0][1] >= n // 4 - CUT_STEP
+    assert lanes.groups[0][0] == 0 and lanes.groups[1] == (lanes.groups[0][1], n)
+    # stepping with the cut far from the middle, and moving, gives the same lanes
+    obs, _ = envs.reset(seed=seed)
+    rows = [obs]
+    for a in acts:
+        rows.append(envs.step(a)[0])
+    ref = vector_run("furuta/SwingUp-v0", n, seed, acts)
+    assert all(np.array_equal(r, v[0]) for r, v in zip(rows, ref, strict=True))

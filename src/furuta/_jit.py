@@ -26,7 +26,9 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 import numba
+from numba.core import types
 from numba.core.errors import NumbaExperimentalFeatureWarning
+from numba.extending import intrinsic
 
 from furuta._compiling import inline_mode
 
@@ -58,6 +60,31 @@ JIT_INLINE_NORC = {**JIT_INLINE, "_nrt": False} if INLINE == "llvm" else JIT_INL
 #: the leaves (small functions whose callees, if any, are leaves too) are
 #: inlined by numba's IR inliner, which is cheap for them and spares a compilation of their own
 JIT_LEAF = {**JIT, "inline": "always"}
+
+#: the LLVM function attribute that :func:`prefer_wide_vectors` sets
+WIDE_VECTORS = '"prefer-vector-width"="512"'
+
+
+@intrinsic
+def prefer_wide_vectors(typingctx):
+    """Let LLVM vectorize the loops of the calling compiled function with the widest vectors
+    the CPU has (512 bits with AVX-512), not only 256 bits.
+
+    On a CPU with AVX-512, LLVM still prefers 256-bit vectors (wider ones can lower the clock of
+    some cores), and numba offers that choice only for a whole process (``NUMBA_CPU_FEATURES``).
+    Called at the top of a compiled function, this sets LLVM's per-function attribute
+    ``prefer-vector-width`` on it, so only that function's loops use the wider vectors.  It
+    changes no result: each lane performs the same IEEE operations (no fusion, no reordering),
+    only more lanes per instruction.  On a CPU without AVX-512 it changes nothing.  llvmlite
+    knows only a fixed set of function attributes, so the string attribute is added to its set
+    directly.  Used by the environment kernel, where it made the RK4 loop of 1024 lanes about a
+    quarter faster (docs/envs.md#speed)."""
+
+    def codegen(context, builder, signature, args):
+        set.add(builder.function.attributes, WIDE_VECTORS)
+        return context.get_dummy_value()
+
+    return types.none(), codegen
 
 
 #: swing-up laws from other packages: ``module:Class`` entries in this environment variable

@@ -8,7 +8,9 @@ compiled kernel (:data:`furuta.envs.kernel.CFG`).  A bad option is a :class:`Env
 
 :func:`draw_lanes` is everything a reset draws from a lane's generator, in a fixed order (the
 plant if randomized, the initial state, the seed of the sensor noise), so that a lane of a vector
-environment and the single environment given the same seed draw the same numbers.
+environment and the single environment given the same seed draw the same numbers.  (For a
+PCG64 generator and no randomized plant, the kernel makes the same numbers from the generator's
+raw draws: :meth:`furuta.envs.lanes.Lanes.prepare_resets`.)
 """
 
 from __future__ import annotations
@@ -204,7 +206,7 @@ def make_config(*, plant: str = "paper", preset=NOMINAL_PRESET, fidelity: str = 
                    v_max=v_max, arm_limit=arm_limit, fall_limit=fall_limit, catch=CATCH,
                    reward=code, weights=weights,
                    theta_dot_max=math.ceil(1.25 * v_max / params.km),
-                   alpha_dot_max=ALPHA_DOT_MAX)
+                   alpha_dot_max=ALPHA_DOT_MAX, init_low=low, init_high=high)
     return EnvConfig(params=params, preset_params=preset_params, plant=plant, sensors=chain,
                      fidelity=fidelity, rate=rate, substeps=substeps, n_steps=n_steps,
                      t_final=t_final, v_max=v_max, arm_limit=arm_limit, fall_limit=fall_limit,
@@ -255,15 +257,15 @@ def draw_lanes(config: EnvConfig, generators, states=None
     Returns ``(plant arrays (m, N_PLANT) or None, x0 (m, 4), seeds (m,) uint64, params or
     None)``, None when the plant is not randomized."""
     m = len(generators)
+    plants, params = (np.empty((m, N_PLANT)), []) if config.randomize else (None, None)
     u = np.empty((m, 4))
     seeds = np.empty(m, dtype=np.uint64)
-    plants, params = (np.empty((m, N_PLANT)), []) if config.randomize else (None, None)
     for k, g in enumerate(generators):
         if plants is not None:
             params.append(random_params(config, g))
             plants[k] = plant_array(params[-1], config.plant)
         g.random(out=u[k])
-        seeds[k] = g.bit_generator.random_raw()  # the kernel seeds the lane's generator with it
+        seeds[k] = g.bit_generator.random_raw()  # the kernel seeds the lane's noise with it
     x0 = config.init_low + (config.init_high - config.init_low) * u
     if states is not None:
         x0[:] = states

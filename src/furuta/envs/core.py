@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from furuta.envs.config import EnvConfig, EnvOptionError, check_states, make_config
-from furuta.envs.kernel import IO_ACT, IO_MODE, IO_OBS, IO_REW, IO_TERM, IO_TRUNC, STEP, env_lanes
+from furuta.envs.kernel import IO_ACT, IO_MODE, IO_REW, IO_TERM, IO_TRUNC, STEP, env_lanes
 from furuta.envs.lanes import Lanes
 from furuta.envs.render import Window, frame
 from furuta.plant.params import Params
@@ -151,10 +151,10 @@ class FurutaEnv(gym.Env):
         self._lanes = Lanes(self.config, 1)
         lanes = self._lanes
         # what a step reads and passes, once: the kernel's arrays, the lane's column of the
-        # exchange (contiguous for one lane) and its observation slots
-        self._args = (0, 1, lanes.P, lanes.L, lanes.cfg, lanes.io, lanes.scratch[0])
+        # exchange (contiguous for one lane) and its observation
+        self._args = lanes.args
         self._col = lanes.io[:, 0]
-        self._obs = lanes.io[IO_OBS:IO_OBS + 6, 0]
+        self._obs = lanes.obs[0]
         self._generators = [None]
         self._window: Window | None = None
         self._render_every = max(1, round(self.config.rate / self.metadata["render_fps"]))
@@ -200,7 +200,7 @@ class FurutaEnv(gym.Env):
         truncated = out[IO_TRUNC] != 0.0
         if self.render_mode == "human":
             self._show(force=terminated or truncated)
-        return (self._obs.astype(np.float32), out[IO_REW], terminated, truncated,
+        return (self._obs.copy(), out[IO_REW], terminated, truncated,
                 self._lanes.info(0, terminated or truncated, out))
 
     def render(self):

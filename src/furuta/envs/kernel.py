@@ -21,14 +21,19 @@ bit-for-bit the single environment with the same seed, whatever the number of la
 environment runs its groups of lanes in parallel Python threads (:mod:`furuta.envs.lanes`)
 without a second, parallel compiled function.
 
-The lanes' values live in three blocks, each value in one of them: the plants, one column per
+The lanes' values live in four blocks, each value in one of them: the plants, one column per
 lane (``(N_PLANT, n)``, read in place by the SIMD loop); what a lane keeps for its sensors, noise,
 delay line and metrics, one row per lane (:data:`LANE`, read by the per-lane code in memory
-order); and what the caller and the kernel exchange, one row per slot and one column per lane
-(:data:`IO`), the true state included.
+order); what the caller and the kernel exchange, one row per slot and one column per lane
+(:data:`IO`), the true state included; and the observations, one ``float32`` row per lane
+(``(n, 6)``), which is Gymnasium's layout: the caller returns a copy of it, with no transposing
+or conversion.
 
 Each lane has a mode: ``SKIP`` (untouched), ``STEP`` (the above), ``RESET`` (the state was
-written by the caller: start the filters, the delay line and the metrics, then observe) and
+written by the caller: start the filters, the delay line and the metrics, then observe),
+``DRAW`` (a reset from the five raw draws of a PCG64 generator that the caller wrote, numpy's
+``random(4)`` then ``random_raw()``: the start, uniform in the configuration's box, and the
+seed of the noise, made here as :func:`furuta.envs.config.draw_lanes` makes them) and
 ``MEASURE`` (the state holds angles measured on a QUBE: observe, reward and end only;
 :mod:`furuta.envs.hardware`).
 """
@@ -38,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT_INLINE, JIT_INLINE_NORC, JIT_NORC
+from furuta._jit import JIT_INLINE, JIT_INLINE_NORC, JIT_NORC, prefer_wide_vectors
 from furuta.control.supervisor import MODE_BALANCE, MODE_STOPPED, MODE_SWING
 from furuta.layout import Layout
 from furuta.plant.dynamics import N_PLANT, TAU_CP, TAU_CR, rk4_step, sincos, wrap
@@ -50,40 +55,45 @@ from furuta.sim.sensors import N_SENS, N_SSTATE, period_next, seed_rng, sense
 
 #: what a lane keeps for itself, one row of the lanes' array per lane (a lane's slots are
 #: contiguous, so the per-lane parts of a step read memory in order): its sensor filter and
-#: last measurement, its noise generator (uint64 bits), its delay line and its metrics
+#: last measurement, its noise generator (uint64 bits), its delay line, its metrics, and the
+#: five raw 64-bit draws of its last reset in ``DRAW`` mode (uint64 bits)
 LANE = Layout("env-lane", [("filter", 5), ("y", 4), "rng", ("ring", N_SSTATE),
-                           ("metrics", N_MET)])
+                           ("metrics", N_MET), ("draws", 5)])
 N_LANE = LANE.size
 _L = LANE.at
-L_F, L_Y, L_RNG, L_RING, L_MET = _L.filter, _L.y, _L.rng, _L.ring, _L.metrics
+L_F, L_Y, L_RNG, L_RING, L_MET, L_DRAWS = (_L.filter, _L.y, _L.rng, _L.ring, _L.metrics,
+                                           _L.draws)
 
 #: what the caller exchanges with the kernel, one row per slot and one column per lane (each row
 #: is one contiguous array for the caller): the mode and the action it asks for; the reward, the
-#: ends, the lane's time, sample count, applied voltage and hold length, pendulum energy, whether
-#: the pendulum is within the catch angle of upright (1.0) and the first time it was (NaN if not
-#: yet), and the observation it gets back; and the true state (theta, alpha, theta', alpha'),
-#: written by the caller at a reset (the start) and in MEASURE mode (the angles), advanced by
-#: the kernel
-IO = Layout("env-io", ["mode", "action", "reward", "terminated", "truncated", "t", "k", "v",
-                       "h", "energy", "upright", "caught_at", ("obs", 6), "theta", "alpha",
+#: lane's time, applied voltage, pendulum energy and sample count (contiguous: a step returns
+#: one copy of these five rows), the ends, the hold length, whether the pendulum is within the
+#: catch angle of upright (1.0) and the first time it was (NaN if not yet); and the true state
+#: (theta, alpha, theta', alpha'), written by the caller at a reset (the start) and in MEASURE
+#: mode (the angles), advanced by the kernel
+IO = Layout("env-io", ["mode", "action", "reward", "t", "v", "energy", "k", "terminated",
+                       "truncated", "h", "upright", "caught_at", "theta", "alpha",
                        "theta_dot", "alpha_dot"])
 N_IO = IO.size
 _IO = IO.at
-IO_MODE, IO_ACT, IO_REW, IO_TERM, IO_TRUNC, IO_T, IO_K, IO_V, IO_H, IO_E, IO_OBS = (
+IO_MODE, IO_ACT, IO_REW, IO_TERM, IO_TRUNC, IO_T, IO_K, IO_V, IO_H, IO_E = (
     _IO.mode, _IO.action, _IO.reward, _IO.terminated, _IO.truncated, _IO.t, _IO.k, _IO.v,
-    _IO.h, _IO.energy, _IO.obs)
+    _IO.h, _IO.energy)
 IO_UP, IO_CAUGHT = _IO.upright, _IO.caught_at
 IO_TH, IO_AL, IO_TD, IO_AD = _IO.theta, _IO.alpha, _IO.theta_dot, _IO.alpha_dot
 
 #: the environment's configuration, shared by its lanes
 CFG = Layout("env-config", [("sensors", N_SENS), "period", "substeps", "n_steps", "v_max",
                             "arm_limit", "fall_limit", "catch", "reward", ("weights", 5),
-                            "theta_dot_max", "alpha_dot_max"])
+                            "theta_dot_max", "alpha_dot_max", ("init_low", 4),
+                            ("init_high", 4)])
 N_CFG = CFG.size
 _C = CFG.at
 
-#: lane modes
-SKIP, STEP, RESET, MEASURE = 0, 1, 2, 3
+#: lane modes (a lane reset in ``RESET`` or ``DRAW`` mode is left in ``STEP`` mode)
+SKIP, STEP, RESET, MEASURE, DRAW = 0, 1, 2, 3, 4
+#: ``2**-53``: a raw 64-bit draw's top 53 bits times this are numpy's double in [0, 1)
+DOUBLE_UNIT = 1.0 / 9007199254740992.0
 #: reward codes (:data:`furuta.envs.config.REWARDS` names them)
 R_HEIGHT, R_EXP_QUADRATIC, R_GYM_BRT = 0, 1, 2
 #: lanes integrated together by the SIMD loop: their states fit in the first-level cache for
@@ -149,7 +159,12 @@ def integrate_lanes(lo, hi, P, io, sub, S):
     block ``S`` (``(N_SCRATCH, CHUNK)``, the caller's), so the loop over its lanes has no
     branches and no calls and compiles to SIMD instructions (as many 4-wide multiplications as
     when the block was allocated here); the plants are read in place.  A lane that does not
-    step integrates in the scratch block too, but its state is not written back."""
+    step integrates in the scratch block too, but its state is not written back.
+
+    The loop uses the CPU's widest vectors (:func:`furuta._jit.prefer_wide_vectors`).  It is
+    set here, not in the caller: numba optimizes (and vectorizes) each compiled function on its
+    own before inlining it into its callers."""
+    prefer_wide_vectors()
     TH, AL, TD, AD, V, HS = S[0], S[1], S[2], S[3], S[4], S[5]
     for c0 in range(lo, hi, CHUNK):
         c = min(CHUNK, hi - c0)
@@ -172,15 +187,15 @@ def integrate_lanes(lo, hi, P, io, sub, S):
 
 
 @njit(**JIT_NORC, nogil=True)
-def env_lanes(lo, hi, P, L, cfg, io, S):
+def env_lanes(lo, hi, P, L, cfg, io, O, S):
     """One environment step of lanes ``lo .. hi - 1``: ``P`` holds their plants (column ``j``
     is lane ``j``'s), ``L`` what they keep (row ``j`` is lane ``j``, :data:`LANE`), ``cfg`` the
     configuration (:data:`CFG`), ``io`` what the caller exchanges (column ``j`` is lane ``j``,
     :data:`IO`): row ``mode`` says what a lane does, row ``action`` holds its action in
-    ``[-1, 1]`` (scaled to ``+-v_max``), rows ``obs``, ``reward``, ``terminated``, ``truncated``
-    and the others receive the results (module docstring); ``S`` is a scratch block
-    (:func:`scratch`), one per thread.  Returns how many stepped lanes had a non-finite action
-    (given 0 V).
+    ``[-1, 1]`` (scaled to ``+-v_max``), rows ``reward``, ``terminated``, ``truncated`` and the
+    others receive the results (module docstring); row ``j`` of ``O`` (``float32``, ``(n, 6)``)
+    receives lane ``j``'s observation; ``S`` is a scratch block (:func:`scratch`), one per
+    thread.  Returns how many stepped lanes had a non-finite action (given 0 V).
 
     It allocates nothing, so it is compiled without reference counting
     (:data:`furuta._jit.JIT_NORC`): its per-lane views of ``L`` cost nothing."""
@@ -241,7 +256,16 @@ def env_lanes(lo, hi, P, L, cfg, io, S):
         ok = True
         t = 0.0
         k = 0.0
+        if m == DRAW:  # the caller wrote five raw draws: the start's four doubles, the seed
+            for q in range(4):
+                u = np.float64(U[j, L_DRAWS + q] >> np.uint64(11)) * DOUBLE_UNIT
+                low = cfg[_C.init_low + q]
+                io[IO_TH + q, j] = low + (cfg[_C.init_high + q] - low) * u
+            U[j, L_RNG] = U[j, L_DRAWS + 4]
+            x = lane_state(io, j)
+            m = RESET
         if m == RESET:  # the caller wrote the start and a 64-bit seed of the noise generator
+            io[IO_MODE, j] = STEP
             io[IO_H, j] = 0.0
             seed_rng(U[j, L_RNG], U[j, L_RNG:L_RNG + 1])
             for q in range(5):
@@ -269,13 +293,12 @@ def env_lanes(lo, hi, P, L, cfg, io, S):
         s0, c0 = sincos(y[0])
         s1, c1 = sincos(y[1])
         if ok:
-            io[IO_OBS, j], io[IO_OBS + 1, j] = c0, s0
-            io[IO_OBS + 2, j], io[IO_OBS + 3, j] = c1, s1
-            io[IO_OBS + 4, j] = min(max(y[2], -cfg[_C.theta_dot_max]), cfg[_C.theta_dot_max])
-            io[IO_OBS + 5, j] = min(max(y[3], -cfg[_C.alpha_dot_max]), cfg[_C.alpha_dot_max])
+            O[j, 0], O[j, 1], O[j, 2], O[j, 3] = c0, s0, c1, s1
+            O[j, 4] = min(max(y[2], -cfg[_C.theta_dot_max]), cfg[_C.theta_dot_max])
+            O[j, 5] = min(max(y[3], -cfg[_C.alpha_dot_max]), cfg[_C.alpha_dot_max])
         else:
             for q in range(6):
-                io[IO_OBS + q, j] = 0.0
+                O[j, q] = 0.0
         io[IO_UP, j] = 1.0 if upright_mode(y[1], catch) == MODE_BALANCE else 0.0
         if m == RESET:
             io[IO_REW, j], io[IO_TERM, j], io[IO_TRUNC, j] = 0.0, 0.0, 0.0

@@ -24,12 +24,27 @@ from gymnasium.vector.utils import batch_space
 
 from furuta.envs.config import EnvOptionError, check_states, make_config
 from furuta.envs.core import BalanceEnv, SwingUpEnv, task_options
-from furuta.envs.kernel import IO_ACT, IO_E, IO_K, IO_MODE, IO_OBS, IO_T, IO_V, L_Y, STEP
+from furuta.envs.kernel import (
+    IO_ACT,
+    IO_E,
+    IO_K,
+    IO_MODE,
+    IO_REW,
+    IO_T,
+    IO_TERM,
+    IO_TRUNC,
+    IO_V,
+    L_Y,
+    STEP,
+)
 from furuta.envs.lanes import Lanes
 from furuta.envs.render import frame
 
 #: the per-step info of a vector environment: key and slot of the exchange
 _INFO_SLOTS = (("t", IO_T), ("voltage", IO_V), ("energy", IO_E), ("step", IO_K))
+#: the rows a step copies at once: the reward, then the info's slots
+IO_OUT = slice(IO_REW, IO_K + 1)
+assert [IO_REW, IO_T, IO_V, IO_E, IO_K] == list(range(IO_REW, IO_K + 1))
 
 
 class FurutaVectorEnv(VectorEnv):
@@ -74,6 +89,7 @@ class FurutaVectorEnv(VectorEnv):
         self._lanes = Lanes(self.config, self.num_envs)
         self._generators: list[np.random.Generator | None] = [None] * self.num_envs
         self._done = np.zeros(self.num_envs, dtype=np.bool_)
+        self._ended = np.flatnonzero(self._done)  # the lanes in _done
         self._ready = False
 
     # -- the Gymnasium API ---------------------------------------------------------------------
@@ -112,7 +128,9 @@ class FurutaVectorEnv(VectorEnv):
         lanes.prepare_resets(todo, [gens[i] for i in todo],
                              None if states is None else states[todo])
         lanes.run()
+        lanes.io[IO_MODE] = STEP  # the lanes not reset were skipped
         self._done[mask] = False
+        self._ended = np.flatnonzero(self._done)
         self._ready = True
         return lanes.observations(), self._info(mask)
 
@@ -121,7 +139,8 @@ class FurutaVectorEnv(VectorEnv):
         io, n = lanes.io, self.num_envs
         if not self._ready:
             raise EnvOptionError("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
+        a = actions if type(actions) is np.ndarray and actions.dtype.kind == "f" else \
+            np.asarray(actions, dtype=np.float64)
         if a.size != n:
             raise ValueError(f"actions must have shape ({n}, 1), got {a.shape}")
         a = a.reshape(n)
@@ -129,9 +148,8 @@ class FurutaVectorEnv(VectorEnv):
             raise ValueError(f"actions must be finite; lanes {np.flatnonzero(~np.isfinite(a))}"
                              " are not")
         mode = self.autoreset_mode
-        io[IO_MODE] = STEP
-        io[IO_ACT] = a
-        ended = np.flatnonzero(self._done)
+        io[IO_ACT] = a  # float32 actions become float64 here; every lane is in STEP mode
+        ended = self._ended
         if ended.size:
             if mode == AutoresetMode.NEXT_STEP:
                 gens = self._generators
@@ -140,27 +158,31 @@ class FurutaVectorEnv(VectorEnv):
                 raise EnvOptionError(f"lanes {ended} have ended: reset them with "
                                      "reset(options={'reset_mask': mask})")
         lanes.run()
-        obs, rew = lanes.observations(), lanes.rewards()
-        term, trunc = lanes.terminated(), lanes.truncated()
+        # few numpy calls: each costs microseconds, a few percent of a step
+        obs, out = lanes.obs.copy(), io[IO_OUT].copy()
+        ends = io[IO_TERM:IO_TRUNC + 1] != 0.0
+        rew, term, trunc = out[0], ends[0], ends[1]
         done = term | trunc
+        ended = np.flatnonzero(done)
         same = mode == AutoresetMode.SAME_STEP
-        info = self._info(None, None if same else done)
-        if same and done.any():
-            ended = np.flatnonzero(done)
+        info = self._info(None, None if same else done, ended, out)
+        if same and ended.size:
             final = np.empty(n, dtype=object)  # None but where a lane ended
             for i, row in zip(ended, obs[ended], strict=True):
                 final[i] = row
             info["final_obs"], info["_final_obs"] = final, done.copy()
-            info["final_info"] = self._info(done, done)
+            info["final_info"] = self._info(done, done, ended)
             info["_final_info"] = done.copy()
             lanes.set_skip()
             gens = self._generators
             lanes.prepare_resets(ended, [gens[i] for i in ended])
             lanes.run()
-            obs[ended] = io[IO_OBS:IO_OBS + 6, ended].T
+            io[IO_MODE] = STEP
+            obs[ended] = lanes.obs[ended]
             self._done[:] = False
+            self._ended = ended[:0]
         else:
-            self._done = done
+            self._done, self._ended = done, ended
         return obs, rew, term, trunc, info
 
     def render(self):
@@ -181,19 +203,29 @@ class FurutaVectorEnv(VectorEnv):
         """What the sensors measured at each lane's last sample, ``(num_envs, 4)``."""
         return self._lanes.L[:, L_Y:L_Y + 4].copy()
 
-    def _info(self, mask: np.ndarray | None, done: np.ndarray | None = None) -> dict:
+    def _info(self, mask: np.ndarray | None, done: np.ndarray | None = None,
+              ended: np.ndarray | None = None, values: np.ndarray | None = None) -> dict:
         """Gymnasium's vector info: each key with its ``_key`` mask (``mask``; None: every
-        lane), and ``metrics`` for the lanes in ``done``."""
-        io = self._lanes.io
-        if mask is None:
-            mask = np.ones(self.num_envs, dtype=np.bool_)
+        lane), and ``metrics`` for the lanes in ``done`` (``ended``: their indices, if the
+        caller has them; ``values``: a copy of the exchange's rows ``IO_OUT``, if it has one)."""
+        io, n = self._lanes.io, self.num_envs
+        if values is None:
+            values = io[IO_OUT].copy()
+        # one block of masks, a row per key
+        masks = np.ones((len(_INFO_SLOTS), n), dtype=np.bool_)
+        if mask is not None:
+            masks[:] = mask
         out = {}
-        for key, slot in _INFO_SLOTS:
-            out[key] = io[slot].astype(np.int64) if slot == IO_K else io[slot].copy()
-            out["_" + key] = mask.copy()
-        if done is not None and done.any():
+        for r, (key, slot) in enumerate(_INFO_SLOTS):
+            row = values[slot - IO_REW]
+            out[key] = row.astype(np.int64) if slot == IO_K else row
+            out["_" + key] = masks[r]
+        if done is None:
+            return out
+        if ended is None:
             ended = np.flatnonzero(done)
-            met = np.empty(self.num_envs, dtype=object)  # None but where a lane ended
+        if ended.size:
+            met = np.empty(n, dtype=object)  # None but where a lane ended
             for i, m in zip(ended, self._lanes.metrics_of(ended), strict=True):
                 met[i] = m
             out["metrics"], out["_metrics"] = met, done.copy()

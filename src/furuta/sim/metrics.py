@@ -121,38 +121,37 @@ class Metrics(dict):
             raise AttributeError(key) from None
 
 
-def _finite_or_none(v: float) -> float | None:
-    return v if math.isfinite(v) else None
-
-
 def metrics_dict(met) -> Metrics:
     """The metrics of one run (a :class:`Metrics` record of plain JSON-serialisable values)
-    from its ``N_MET`` floats (an array, or a list of Python floats as ``tolist`` gives)."""
+    from its ``N_MET`` floats (an array, or a list of Python floats as ``tolist`` gives).
+    Non-finite values become None (strict JSON has no inf or NaN).  Written for speed (a vector
+    environment builds one record per episode's end): one dict display, no helper calls."""
     m = met.tolist() if isinstance(met, np.ndarray) else met
     t_end = m[M_T_END]
     status = STATUS_NAMES[int(m[M_STATUS])]
-    balanced = (status == "ok" and t_end >= BALANCE_WINDOW
-                and m[M_LAST_BAD] <= t_end - BALANCE_WINDOW + 1e-9)
-    sum_v2 = m[M_SUM_V2]
-    return Metrics(
-        status=status,
+    sum_v2, caught, stop_t, div_t = m[M_SUM_V2], m[M_CAUGHT], m[M_STOP_T], m[M_DIV_T]
+    rms = math.sqrt(sum_v2 / t_end) if t_end > 0 else 0.0
+    finite = math.isfinite
+    return Metrics({
+        "status": status,
         # a diverged run's states are not physical (non-finite or faster than RUNAWAY_SPEED),
         # so nothing it passed through counts as a catch, not even an "upright" garbage start
-        caught_at=None if status == "diverged" else _finite_or_none(m[M_CAUGHT]),
-        balanced=balanced,
-        max_abs_theta=m[M_MAX_TH],
-        peak_abs_voltage=m[M_PEAK_V],
-        # None only if V^2 overflowed (|V| > 1e154 on a diverging run): strict JSON has no inf
-        rms_voltage=_finite_or_none(math.sqrt(sum_v2 / t_end)) if t_end > 0 else 0.0,
-        energy_v2=_finite_or_none(sum_v2),
-        swings=int(m[M_SWINGS]),
-        final_state=m[M_X0:M_X0 + 4],
-        t_end=t_end,
-        arm_limit_at=_finite_or_none(m[M_STOP_T]),
-        diverged_at=_finite_or_none(m[M_DIV_T]),
-        catches=int(m[M_CATCHES]),
-        falls=int(m[M_FALLS]),
-    )
+        "caught_at": caught if status != "diverged" and finite(caught) else None,
+        "balanced": (status == "ok" and t_end >= BALANCE_WINDOW
+                     and m[M_LAST_BAD] <= t_end - BALANCE_WINDOW + 1e-9),
+        "max_abs_theta": m[M_MAX_TH],
+        "peak_abs_voltage": m[M_PEAK_V],
+        # None only if V^2 overflowed (|V| > 1e154 on a diverging run)
+        "rms_voltage": rms if finite(rms) else None,
+        "energy_v2": sum_v2 if finite(sum_v2) else None,
+        "swings": int(m[M_SWINGS]),
+        "final_state": m[M_X0:M_X0 + 4],
+        "t_end": t_end,
+        "arm_limit_at": stop_t if finite(stop_t) else None,
+        "diverged_at": div_t if finite(div_t) else None,
+        "catches": int(m[M_CATCHES]),
+        "falls": int(m[M_FALLS]),
+    })
 
 
 def check_initial_state(x0) -> None:

@@ -15,6 +15,7 @@ same for any number of threads.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -62,17 +63,30 @@ def pool(workers: int) -> ThreadPoolExecutor:
         return _POOL[0]
 
 
-def run_parts(fn: Callable, parts: Sequence[tuple]) -> list:
+def _ended(fn: Callable, args: tuple) -> tuple:
+    return fn(*args), time.perf_counter()
+
+
+def run_parts(fn: Callable, parts: Sequence[tuple], ends: list | None = None) -> list:
     """``[fn(*part) for part in parts]``, the first part on this thread and the others on the
-    shared pool at the same time; an exception of any part is raised after all have ended."""
+    shared pool at the same time; an exception of any part is raised after all have ended.
+    With ``ends`` (a list), it receives the ``time.perf_counter()`` at which each part ended,
+    for a caller that balances its parts."""
     if len(parts) <= 1:
-        return [fn(*part) for part in parts]
-    others = [pool(len(parts) - 1).submit(fn, *part) for part in parts[1:]]
+        out = [fn(*part) for part in parts]
+        if ends is not None:
+            ends[:] = [time.perf_counter()] * len(parts)
+        return out
+    others = [pool(len(parts) - 1).submit(_ended, fn, part) for part in parts[1:]]
     try:
         first = fn(*parts[0])
+        end = time.perf_counter()
     finally:
         done = [f.exception() for f in others]  # wait for every part before leaving
     for exc in done:
         if exc is not None:
             raise exc
-    return [first] + [f.result() for f in others]
+    rest = [f.result() for f in others]
+    if ends is not None:
+        ends[:] = [end] + [e for _, e in rest]
+    return [first] + [r for r, _ in rest]
