@@ -140,8 +140,8 @@ class Lanes:
         io = self.io
         if (in_kernel and states is None and not self.config.randomize and len(generators)
                 and all(type(g.bit_generator) is np.random.PCG64 for g in generators)):
-            self.U[lanes, L_DRAWS:L_DRAWS + 5] = [g.bit_generator.random_raw(5)
-                                                  for g in generators]
+            self.U[lanes, L_DRAWS:L_DRAWS + 5] = np.array([g.bit_generator.random_raw(5)
+                                                           for g in generators])
             io[IO_MODE, lanes] = DRAW
             return
         plants, x0, noise, params = draw_lanes(self.config, generators, states)

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from furuta._compiling import first_call
-from furuta._jit import JIT, JIT_INLINE_NORC, JIT_NORC
+from furuta._jit import JIT, JIT_INLINE_NORC, JIT_NORC, prefer_wide_vectors
 from furuta.constants import DEFAULT_RATE
 from furuta.control.supervisor import C_CATCH, C_MODEL, CSTATE0, N_CSTATE, N_CTRL
 from furuta.plant.dynamics import N_PLANT, TAU_CP, TAU_CR, rk4_step
@@ -68,7 +68,9 @@ def run_lanes(runs, x0, plants, ctrls, sens, seeds, periods, counts, substeps, o
     ``Z`` to ``rng`` are the scratch arrays of :func:`run_groups` (at least :data:`LANES`
     lanes each), so this function allocates nothing and is compiled without reference
     counting (``JIT_NORC``): the row views it hands to the sensors and metrics cost nothing.
+    The SIMD loop uses the CPU's widest vectors (:func:`furuta._jit.prefer_wide_vectors`).
     """
+    prefer_wide_vectors()
     w = runs.shape[0]
     sub = substeps[runs[0]]
     TH, AL, TD, AD, V, HS, TT = Z[0], Z[1], Z[2], Z[3], Z[4], Z[5], Z[6]
