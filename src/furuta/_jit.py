@@ -77,8 +77,10 @@ def prefer_wide_vectors(typingctx):
     changes no result: each lane performs the same IEEE operations (no fusion, no reordering),
     only more lanes per instruction.  On a CPU without AVX-512 it changes nothing.  llvmlite
     knows only a fixed set of function attributes, so the string attribute is added to its set
-    directly.  Used by the environment kernel, where it made the RK4 loop of 1024 lanes about a
-    quarter faster (docs/envs.md#speed)."""
+    directly.  It must be called in the function that holds the loop: numba optimizes and
+    vectorizes each compiled function before inlining it into its callers.  Used by the RK4
+    loops of the environment and batch kernels, which it made about a quarter and a third
+    faster on the development machine (docs/envs.md#speed, docs/sweeps.md)."""
 
     def codegen(context, builder, signature, args):
         set.add(builder.function.attributes, WIDE_VECTORS)
