@@ -21,8 +21,8 @@ drawn beforehand (uniform in [-1, 1]; a lane that ends is reset as the environme
 Each figure is given per second of wall time and per second of the process's CPU time (the
 threads' CPU time added up). The machine, its load average before and after and the thread
 count are printed with them: on a shared machine the load of other work changes the wall-time
-figures most.  On a CPU with AVX-512, ``NUMBA_CPU_FEATURES`` as docs/envs.md#speed gives it
-lets the SIMD loop use 512-bit vectors (an opt-in, process-wide numba setting).
+figures most.  On a CPU with AVX-512 the RK4 loop uses 512-bit vectors
+(``furuta._jit.prefer_wide_vectors``, docs/envs.md#speed).
 """
 
 from __future__ import annotations
