@@ -251,3 +251,36 @@ def test_the_cut_between_two_threads_follows_the_lag_and_changes_no_result():
         rows.append(envs.step(a)[0])
     ref = vector_run("furuta/SwingUp-v0", n, seed, acts)
     assert all(np.array_equal(r, v[0]) for r, v in zip(rows, ref, strict=True))
+
+
+def test_the_vector_info_is_each_lanes_single_info():
+    """The info's arrays (made in one compiled call) hold each lane's single-environment info,
+    with their masks: all lanes after a step, the reset ones after ``reset(reset_mask)``, the
+    ended ones in SAME_STEP's ``final_info``, which shares no array with the step's info."""
+    n, seed = 3, 7
+    envs = gym.make_vec("furuta/SwingUp-v0", num_envs=n, t_final=0.05,
+                        autoreset_mode=AutoresetMode.SAME_STEP)
+    singles = [gym.make("furuta/SwingUp-v0", t_final=0.05).unwrapped for _ in range(n)]
+    envs.reset(seed=seed)
+    for i, env in enumerate(singles):
+        env.reset(seed=seed + i)
+    a = np.array([[0.5], [-0.2], [1.0]], np.float32)
+    for _ in range(4):
+        _, _, _, _, info = envs.step(a)
+        ones = [env.step(a[i])[4] for i, env in enumerate(singles)]
+    assert list(info)[:8] == ["t", "_t", "voltage", "_voltage", "energy", "_energy", "step",
+                              "_step"]
+    assert info["step"].dtype == np.int64 and info["_t"].dtype == np.bool_
+    for i, one in enumerate(ones):
+        assert [info[k][i] for k in ("t", "voltage", "energy", "step")] == \
+            [one[k] for k in ("t", "voltage", "energy", "step")]
+    assert all(info["_" + k].all() for k in ("t", "voltage", "energy", "step"))
+    _, _, te, tr, info = envs.step(a)  # the fifth step ends every lane (t_final = 0.05 s)
+    assert (te | tr).all() and info["_t"].all()
+    final = info["final_info"]
+    assert final["_t"].all() and final["_metrics"].all()
+    assert not any(final[k] is info[k] or np.shares_memory(final[k], info[k])
+                   for k in ("t", "_t", "step", "_step"))
+    _, info = envs.reset(options={"reset_mask": np.array([False, True, False])})
+    assert info["_t"].tolist() == [False, True, False] == info["_step"].tolist()
+    assert info["t"][1] == 0.0 and info["step"][1] == 0

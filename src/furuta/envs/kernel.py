@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT_INLINE, JIT_INLINE_NORC, JIT_NORC, prefer_wide_vectors
+from furuta._jit import JIT, JIT_INLINE, JIT_INLINE_NORC, JIT_NORC, prefer_wide_vectors
 from furuta.control.supervisor import MODE_BALANCE, MODE_STOPPED, MODE_SWING
 from furuta.layout import Layout
 from furuta.plant.dynamics import N_PLANT, TAU_CP, TAU_CR, rk4_step, sincos, wrap
@@ -317,3 +317,35 @@ def env_lanes(lo, hi, P, L, cfg, io, O, S):
                            MODE_STOPPED if stopped else upright_mode(y[1], catch), 0.0)
         io[IO_CAUGHT, j] = met[M_CAUGHT]
     return bad
+
+
+@njit(**JIT)
+def step_results(io, O):
+    """What a step of the vector environment returns, as new arrays made in one call (on the
+    development machine each numpy call costs several microseconds inside the step loop): the
+    observations (a copy of ``O``), the rows reward, t, v, energy of ``io`` (a copy,
+    ``(4, n)``), the sample counts as int64, the bool arrays terminated, truncated and their
+    or, the indices of the lanes that ended, and a ``(4, n)`` block of True (the info's masks).
+    """
+    n = O.shape[0]
+    obs = O.copy()
+    out = io[IO_REW:IO_E + 1].copy()
+    k = np.empty(n, dtype=np.int64)
+    term = np.empty(n, dtype=np.bool_)
+    trunc = np.empty(n, dtype=np.bool_)
+    done = np.empty(n, dtype=np.bool_)
+    m = 0
+    for j in range(n):
+        k[j] = np.int64(io[IO_K, j])
+        te = io[IO_TERM, j] != 0.0
+        tr = io[IO_TRUNC, j] != 0.0
+        term[j], trunc[j], done[j] = te, tr, te or tr
+        if te or tr:
+            m += 1
+    ended = np.empty(m, dtype=np.int64)
+    m = 0
+    for j in range(n):
+        if done[j]:
+            ended[m] = j
+            m += 1
+    return obs, out, k, term, trunc, done, ended, np.ones((4, n), dtype=np.bool_)

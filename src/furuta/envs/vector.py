@@ -31,20 +31,18 @@ from furuta.envs.kernel import (
     IO_MODE,
     IO_REW,
     IO_T,
-    IO_TERM,
-    IO_TRUNC,
     IO_V,
     L_Y,
     STEP,
+    step_results,
 )
 from furuta.envs.lanes import Lanes
 from furuta.envs.render import frame
 
 #: the per-step info of a vector environment: key and slot of the exchange
 _INFO_SLOTS = (("t", IO_T), ("voltage", IO_V), ("energy", IO_E), ("step", IO_K))
-#: the rows a step copies at once: the reward, then the info's slots
-IO_OUT = slice(IO_REW, IO_K + 1)
-assert [IO_REW, IO_T, IO_V, IO_E, IO_K] == list(range(IO_REW, IO_K + 1))
+# the rows step_results copies at once: the reward, then the info's slots but the count
+assert [IO_REW, IO_T, IO_V, IO_E] == list(range(IO_REW, IO_E + 1))
 
 
 class FurutaVectorEnv(VectorEnv):
@@ -158,20 +156,17 @@ class FurutaVectorEnv(VectorEnv):
                 raise EnvOptionError(f"lanes {ended} have ended: reset them with "
                                      "reset(options={'reset_mask': mask})")
         lanes.run()
-        # few numpy calls: each costs microseconds, a few percent of a step
-        obs, out = lanes.obs.copy(), io[IO_OUT].copy()
-        ends = io[IO_TERM:IO_TRUNC + 1] != 0.0
-        rew, term, trunc = out[0], ends[0], ends[1]
-        done = term | trunc
-        ended = np.flatnonzero(done)
+        results = step_results(io, lanes.obs)  # the new arrays, in one compiled call
+        obs, out, _, term, trunc, done, ended, _ = results
+        rew = out[0]
         same = mode == AutoresetMode.SAME_STEP
-        info = self._info(None, None if same else done, ended, out)
+        info = self._info(None, None if same else done, results)
         if same and ended.size:
             final = np.empty(n, dtype=object)  # None but where a lane ended
             for i, row in zip(ended, obs[ended], strict=True):
                 final[i] = row
             info["final_obs"], info["_final_obs"] = final, done.copy()
-            info["final_info"] = self._info(done, done, ended)
+            info["final_info"] = self._info(done, done)  # fresh arrays: its masks differ
             info["_final_info"] = done.copy()
             lanes.set_skip()
             gens = self._generators
@@ -204,28 +199,27 @@ class FurutaVectorEnv(VectorEnv):
         return self._lanes.L[:, L_Y:L_Y + 4].copy()
 
     def _info(self, mask: np.ndarray | None, done: np.ndarray | None = None,
-              ended: np.ndarray | None = None, values: np.ndarray | None = None) -> dict:
+              results: tuple | None = None) -> dict:
         """Gymnasium's vector info: each key with its ``_key`` mask (``mask``; None: every
-        lane), and ``metrics`` for the lanes in ``done`` (``ended``: their indices, if the
-        caller has them; ``values``: a copy of the exchange's rows ``IO_OUT``, if it has one)."""
-        io, n = self._lanes.io, self.num_envs
-        if values is None:
-            values = io[IO_OUT].copy()
-        # one block of masks, a row per key
-        masks = np.ones((len(_INFO_SLOTS), n), dtype=np.bool_)
+        lane), and ``metrics`` for the lanes in ``done``; ``results``:
+        :func:`~furuta.envs.kernel.step_results` of this step, if the caller has them (their
+        arrays go into the info, so a caller with a ``mask`` passes fresh ones)."""
+        lanes = self._lanes
+        if results is None:
+            results = step_results(lanes.io, lanes.obs)
+        _, values, k, _, _, _, ended, masks = results
         if mask is not None:
             masks[:] = mask
         out = {}
         for r, (key, slot) in enumerate(_INFO_SLOTS):
-            row = values[slot - IO_REW]
-            out[key] = row.astype(np.int64) if slot == IO_K else row
+            out[key] = k if slot == IO_K else values[slot - IO_REW]
             out["_" + key] = masks[r]
         if done is None:
             return out
-        if ended is None:
+        if ended is None or mask is not None:
             ended = np.flatnonzero(done)
         if ended.size:
-            met = np.empty(n, dtype=object)  # None but where a lane ended
+            met = np.empty(self.num_envs, dtype=object)  # None but where a lane ended
             for i, m in zip(ended, self._lanes.metrics_of(ended), strict=True):
                 met[i] = m
             out["metrics"], out["_metrics"] = met, done.copy()
