@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from furuta.constants import ARM_LIMIT, CATCH
-from furuta.envs.kernel import CFG, R_EXP_QUADRATIC, R_GYM_BRT, R_HEIGHT
+from furuta.envs.kernel import CFG, R_EXP_QUADRATIC, R_GYM_BRT, R_HEIGHT, box_point
 from furuta.hardware.loop import OVERSPEED
 from furuta.plant.dynamics import N_PLANT, PLANTS, plant_array
 from furuta.plant.params import FIELDS, FILE_PREFIX, ParameterError, Params, get_preset
@@ -266,7 +266,7 @@ def draw_lanes(config: EnvConfig, generators, states=None
             plants[k] = plant_array(params[-1], config.plant)
         g.random(out=u[k])
         seeds[k] = g.bit_generator.random_raw()  # the kernel seeds the lane's noise with it
-    x0 = config.init_low + (config.init_high - config.init_low) * u
+    x0 = box_point.py_func(config.init_low, config.init_high, u)
     if states is not None:
         x0[:] = states
     return plants, x0, seeds, params

@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from furuta._jit import JIT, JIT_INLINE, JIT_INLINE_NORC, JIT_NORC, prefer_wide_vectors
+from furuta._jit import JIT, JIT_INLINE, JIT_INLINE_NORC, JIT_LEAF, JIT_NORC, prefer_wide_vectors
 from furuta.control.supervisor import MODE_BALANCE, MODE_STOPPED, MODE_SWING
 from furuta.layout import Layout
 from furuta.plant.dynamics import N_PLANT, TAU_CP, TAU_CR, rk4_step, sincos, wrap
@@ -186,6 +186,14 @@ def integrate_lanes(lo, hi, P, io, sub, S):
                 io[IO_TH, j], io[IO_AL, j], io[IO_TD, j], io[IO_AD, j] = TH[i], AL[i], TD[i], AD[i]
 
 
+@njit(**JIT_LEAF)
+def box_point(low, high, u):
+    """The point of the box ``[low, high)`` at fraction ``u`` of the way (``u`` uniform in
+    [0, 1) gives a uniform start): scalars here, arrays in
+    :func:`furuta.envs.config.draw_lanes` (through ``.py_func``, the same operations)."""
+    return low + (high - low) * u
+
+
 @njit(**JIT_NORC, nogil=True)
 def env_lanes(lo, hi, P, L, cfg, io, O, S):
     """One environment step of lanes ``lo .. hi - 1``: ``P`` holds their plants (column ``j``
@@ -259,8 +267,7 @@ def env_lanes(lo, hi, P, L, cfg, io, O, S):
         if m == DRAW:  # the caller wrote five raw draws: the start's four doubles, the seed
             for q in range(4):
                 u = np.float64(U[j, L_DRAWS + q] >> np.uint64(11)) * DOUBLE_UNIT
-                low = cfg[_C.init_low + q]
-                io[IO_TH + q, j] = low + (cfg[_C.init_high + q] - low) * u
+                io[IO_TH + q, j] = box_point(cfg[_C.init_low + q], cfg[_C.init_high + q], u)
             U[j, L_RNG] = U[j, L_DRAWS + 4]
             x = lane_state(io, j)
             m = RESET

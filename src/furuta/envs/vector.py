@@ -201,9 +201,9 @@ class FurutaVectorEnv(VectorEnv):
     def _info(self, mask: np.ndarray | None, done: np.ndarray | None = None,
               results: tuple | None = None) -> dict:
         """Gymnasium's vector info: each key with its ``_key`` mask (``mask``; None: every
-        lane), and ``metrics`` for the lanes in ``done``; ``results``:
-        :func:`~furuta.envs.kernel.step_results` of this step, if the caller has them (their
-        arrays go into the info, so a caller with a ``mask`` passes fresh ones)."""
+        lane), and with ``done`` (this step's ends) ``metrics`` for the lanes that ended;
+        ``results``: :func:`~furuta.envs.kernel.step_results` of this step, if the caller has
+        them (their arrays go into the info, so a caller with a ``mask`` passes fresh ones)."""
         lanes = self._lanes
         if results is None:
             results = step_results(lanes.io, lanes.obs)
@@ -216,8 +216,6 @@ class FurutaVectorEnv(VectorEnv):
             out["_" + key] = masks[r]
         if done is None:
             return out
-        if ended is None or mask is not None:
-            ended = np.flatnonzero(done)
         if ended.size:
             met = np.empty(self.num_envs, dtype=object)  # None but where a lane ended
             for i, m in zip(ended, self._lanes.metrics_of(ended), strict=True):
