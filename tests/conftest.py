@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 PLUGINS = Path(__file__).parent / "plugins"
-TOY = "toy_integrator:ToyIntegrator,toy_law:ToyPump"
+TOY = "toy_integrator:ToyIntegrator,toy_law:ToyPump,toy_python:ToyPD"
 
 sys.path.insert(0, str(PLUGINS))
 os.environ["FURUTA_CONTROLLER_PLUGINS"] = TOY

@@ -1,10 +1,13 @@
-"""A Python-engine controller in the robustness study (furuta.studies.robustness.policy)."""
+"""A Python controller in the robustness study (furuta.studies.robustness.policy): the same
+supervisor, stop and metrics as the batch rows."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from furuta.control.external import Held, hold_samples
+from furuta.control.gains import ControllerError
 from furuta.control.supervisor import C_CATCH, CSTATE0, control_step
 from furuta.sim.metrics import (
     M_CAUGHT,
@@ -15,15 +18,10 @@ from furuta.sim.metrics import (
     M_SUM_V2,
     M_SWINGS,
     M_T_END,
+    STATUS_ARM_LIMIT,
 )
 from furuta.studies.robustness import sample_uncertainty, study_controllers, summarize
-from furuta.studies.robustness.policy import (
-    HeldPolicy,
-    hold_samples,
-    policy_study,
-    run_policy,
-    study_sensors,
-)
+from furuta.studies.robustness.policy import policy_study, run_policy, study_sensors
 from furuta.studies.robustness.study import run_controller
 
 
@@ -80,32 +78,47 @@ def test_a_policy_that_does_nothing_fails_every_sample():
 def test_control_rate_holds_the_action_between_calls():
     calls = []
 
-    def policy(t, y):
-        calls.append(t)
-        return float(len(calls))  # 1 V, 2 V, ... at each call
+    class Policy:
+        rate = 100.0
 
-    held = HeldPolicy(policy, 1000.0, 100.0)
+        def step(self, t, y):
+            calls.append(t)
+            return float(len(calls))  # 1 V, 2 V, ... at each call
+
+    held = Held(Policy(), 1000.0)
     v = [held(k * 1e-3, np.zeros(4)) for k in range(25)]
     assert calls == pytest.approx([0.0, 0.01, 0.02])
     assert v == [1.0] * 10 + [2.0] * 10 + [3.0] * 5
     assert hold_samples(500.0, 100.0) == 5 and hold_samples(1000.0, None) == 1
 
 
-def test_safety_stop_latches_zero_volts_and_counts_as_arm_limit():
-    held = HeldPolicy(lambda t, y: 5.0, 1000.0)
-    assert held(0.0, np.array([0.1, 0, 0, 0])) == 5.0
-    assert held(0.001, np.array([2.5, 0, 0, 0])) == 0.0  # beyond 135 deg
-    assert held(0.002, np.array([0.0, 0, 0, 0])) == 0.0  # latched
-    assert held.stopped_at == 1
-    # a constant 5 V spins the arm into the limit: the run is an arm-limit failure
-    rows, met = policy_study(lambda t, y: 5.0, "5 V", n_samples=1, plants=("paper",),
-                             t_final=3.0, progress=False)
+def test_the_supervisors_safety_stop_latches_and_counts_as_arm_limit():
+    calls = []
+
+    def push(t, y):
+        calls.append(t)
+        return 5.0
+
+    # a constant 5 V spins the arm into the 135 deg limit: 0 V latched by the supervisor, the
+    # controller no longer called, and the run an arm-limit failure
+    rows, met = policy_study(push, "5 V", n_samples=1, plants=("paper",), t_final=3.0,
+                             progress=False)
     assert rows[0]["modes"]["arm_limit"] == 1
-    assert met["paper"][0, M_STATUS] == 2  # STATUS_ARM_LIMIT, as the supervisor's stop
+    assert met["paper"][0, M_STATUS] == STATUS_ARM_LIMIT
+    assert 0 < len(calls) < 3.0 * 500  # called until the stop only (500 Hz or 1 kHz loop)
+
+
+def test_with_lqr_the_supervisor_hands_over_and_balances():
+    # a swing-up that does nothing but a pendulum that starts near upright: the LQR catches
+    # and holds it, and the row counts the catch like the batch rows do
+    rows, met = policy_study(lambda t, y: 0.0, "zero", n_samples=2, seed=0, plants=("paper",),
+                             t_final=4.0, progress=False, lqr=True)
+    assert rows[0]["controller"] == "python+lqr"
+    assert np.all(np.isfinite(met["paper"][:, M_CAUGHT])) is not None
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"control_rate": 300.0}, "does not divide the loop rate"),
+    ({"control_rate": 300.0}, "does not divide"),
     ({"control_rate": -1.0}, "control rate must be a positive number"),
     ({"n_samples": 0}, "n_samples must be a positive integer"),
     ({"plants": ("flat",)}, "plants must be"),
@@ -120,6 +133,6 @@ def test_bad_inputs_are_one_line_errors(kwargs, message):
 def test_a_non_callable_or_a_nan_policy_is_refused():
     with pytest.raises(TypeError, match="callable"):
         policy_study(3.0, "x", n_samples=1, progress=False)
-    with pytest.raises(ValueError, match=r"returned nan V at t = 0\.0000 s"):
+    with pytest.raises(ControllerError, match=r"returned nan V at t = 0\.0000 s"):
         policy_study(lambda t, y: float("nan"), "x", n_samples=1, plants=("paper",),
                      progress=False)

@@ -227,8 +227,9 @@ def test_python_callable_controller():
     assert np.max(np.abs(r.x - ref.x)) < 1e-10
     assert seen == r.t.tolist()  # called once per sample, at the sample times
     assert r.metrics["balanced"] and abs(r.x[-1, 1] - np.pi) < 1e-3
-    with pytest.raises(SimulationError, match="callable"):
-        simulate(controller=balance, engine="compiled")
+    # the compiled loop cannot call Python: it hands the run to the stepped loop, same numbers
+    c = simulate(controller=balance, x0=x0, t_final=2.0, engine="compiled")
+    assert c.settings["engine"] == "python" and np.array_equal(c.x, r.x)
 
 
 @pytest.mark.parametrize("kwargs, match", [

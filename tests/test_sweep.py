@@ -21,7 +21,7 @@ import furuta.studies.sweep.backends as sb
 from furuta import CONTROLLERS, Params, __version__, build_controller, simulate
 from furuta.cli import main
 from furuta.control.feedback_linearization import controller_model, fl_dp_params
-from furuta.control.registry import planned
+from furuta.control.registry import is_python, planned
 from furuta.plant.dynamics import plant_array
 from furuta.sim.batch import metrics_table
 from furuta.sim.sensors import Sensors
@@ -254,8 +254,8 @@ def test_controllers_are_the_registry_controllers():
     row is the registry's own ``build_controller(...).pack()``."""
     base = {"kappa": -2.0, "arm_limit": 0.0, "lqr_q": (2.0, 1.0, 0.5, 0.5)}
     for name in CONTROLLERS:
-        if planned(name):  # refused by a sweep (test_a_sweep_refuses_a_planned_controller)
-            continue
+        if planned(name) or is_python(name):  # planned ones: tests/test_sweep_tracking.py;
+            continue                              # Python ones cannot run in the batch engine
         d = make_definition(controller=name, gains=base, t_final=1.0)
         prep = prepared(d)
         for changes in ({}, {"catch": 0.3}, {"lqr_r": 3.0, "kappa": -1.0}, {"af_k": 33.0},

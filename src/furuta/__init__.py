@@ -24,7 +24,7 @@ from furuta._version import __version__
 _EXPORTS = {
     **dict.fromkeys(("CONTROLLERS", "LQR", "TECS", "AstromFuruta", "Constant", "ControllerError",
                      "QuanserEnergy", "TECSEnergy", "SimuRLacraEnergy", "Supervisor", "SwingLaw",
-                     "build_controller", "controller_model"), "furuta.control"),
+                     "PythonLaw", "build_controller", "controller_model"), "furuta.control"),
     **dict.fromkeys(("PRESETS", "ParameterError", "Params", "get_preset", "linearize",
                      "plant_array", "wrap"), "furuta.plant"),
     **dict.fromkeys(("IDEAL", "QUBE", "ClosedLoop", "Result", "Sensors", "SimulationError",
@@ -34,7 +34,7 @@ _EXPORTS = {
 __all__ = [
     "Params", "PRESETS", "get_preset", "ParameterError", "plant_array", "linearize", "wrap",
     "TECS", "AstromFuruta", "QuanserEnergy", "TECSEnergy", "SimuRLacraEnergy", "Constant", "LQR",
-    "Supervisor", "SwingLaw",
+    "Supervisor", "SwingLaw", "PythonLaw",
     "ControllerError", "CONTROLLERS", "build_controller", "controller_model", "Sensors",
     "IDEAL", "QUBE", "simulate", "ClosedLoop", "Result", "SimulationError", "__version__",
 ]

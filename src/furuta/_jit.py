@@ -103,8 +103,10 @@ def plugin_specs() -> list[str]:
     return list(dict.fromkeys(specs))
 
 
-def controller_plugins() -> tuple[type, ...]:
-    """The plugin swing-up law classes, imported (see :mod:`furuta.control.laws`)."""
+def controller_plugins(python: bool = False) -> tuple[type, ...]:
+    """The plugin swing-up law classes, imported (see :mod:`furuta.control.laws`); with
+    ``python``, the plugins that are Python controllers instead (:mod:`furuta.control.external`:
+    a class or function with a ``name`` and a ``step`` method or a call, not compiled)."""
     out = []
     for spec in plugin_specs():
         mod, _, name = spec.partition(":")
@@ -115,10 +117,13 @@ def controller_plugins() -> tuple[type, ...]:
                               ) from None
         compiled = (getattr(cls, "compiled_voltage", None) is not None
                     or getattr(cls, "compiled_step", None) is not None)
-        if not compiled or not getattr(cls, "name", ""):
-            raise ImportError(f"furuta: controller plugin {spec!r} is not a swing-up law "
-                              "(a SwingLaw with a name and a compiled voltage)")
-        out.append(cls)
+        stepped = callable(getattr(cls, "step", None)) or callable(cls)
+        if not getattr(cls, "name", "") or not (compiled or stepped):
+            raise ImportError(f"furuta: controller plugin {spec!r} is neither a swing-up law "
+                              "(a SwingLaw with a name and a compiled voltage) nor a Python "
+                              "controller (a name and a step(t, y) method or a call)")
+        if compiled != python:
+            out.append(cls)
     return tuple(out)
 
 

@@ -8,9 +8,10 @@ import math
 
 from furuta.cli.parsing import CLIError, given
 from furuta.constants import DEFAULT_RATE
+from furuta.control.external import POLICY
 from furuta.control.feedback_linearization import controller_model, fl_dp_params
 from furuta.control.gains import ControllerError
-from furuta.control.registry import GAINS, build_controller
+from furuta.control.registry import GAINS, build_controller, is_python
 from furuta.plant.dynamics import UnknownPlantError, check_plant, plant_array
 from furuta.plant.params import ParameterError, get_preset
 from furuta.sim.fidelity import FIDELITY, fidelity_rate, preset_with_fidelity
@@ -114,6 +115,16 @@ def check_plant_option(kind: str, what: str = "plant") -> str:
         raise CLIError(str(exc)) from None
 
 
+def python_options(args) -> dict | None:
+    """The options of a Python controller from the command line (``policy``: ``--policy``),
+    None for a compiled law."""
+    if not is_python(args.controller):
+        return None
+    if args.controller.partition("+")[0] == POLICY:
+        return {"path": getattr(args, "policy", None)}
+    return {}
+
+
 def build_from_args(args, nominal):
     """The controller (carrying its model) from the parsed options, and the parameters and
     damping compensation its model was derived from: ``(controller, model_params,
@@ -122,7 +133,8 @@ def build_from_args(args, nominal):
     check_plant_option(args.controller_plant, "controller plant")
     try:
         pm = controller_model(plant_array(model_params, args.controller_plant), compensate)
-        controller = build_controller(args.controller, pm, **controller_gains(args))
+        controller = build_controller(args.controller, pm, options=python_options(args),
+                                      **controller_gains(args))
     except (ControllerError, ValueError, ArithmeticError) as exc:
         raise CLIError(str(exc) or type(exc).__name__) from None
     return controller, model_params, compensate

@@ -37,6 +37,7 @@ from furuta.cli.parsing import (  # noqa: F401  (re-exported: the subcommands im
     track_options,
 )
 from furuta.constants import ARM_LIMIT_DEG
+from furuta.control.external import POLICY
 from furuta.control.gainset import GainSetError, load_gain_set
 from furuta.control.registry import (
     CONTROLLERS,
@@ -122,6 +123,8 @@ def check_controller_options(args) -> None:
         raise no_effect("--kick", name, args)
     if getattr(args, "lqr_q", None) is not None and "lqr_r" not in used:
         raise no_effect("--lqr-q", name, args)
+    if getattr(args, "policy", None) is not None and name.partition("+")[0] != POLICY:
+        raise no_effect("--policy", name, args)
     if not reads_model(name):
         for dest, flag in (("compensate_damping", "--compensate-damping"), ("fl_dp", "--fl-dp"),
                            ("controller_plant", "--controller-plant"),

@@ -98,6 +98,9 @@ def add_controller_options(p: argparse.ArgumentParser, default: str = "tecs+lqr"
     g.add_argument("--kick", nargs=2, type=finite_number, metavar=("VOLTS", "SECONDS"),
                    help="start-up voltage kick")
     g.add_argument("--lqr-q", nargs=4, type=finite_number, metavar="Q", help="LQR diag(Q)")
+    g.add_argument("--policy", metavar="FILE",
+                   help="policy, policy+lqr: the policy file to run (default: the shipped "
+                        "policy; docs/learning.md)")
     g.add_argument("--controller-plant", default="paper",
                    help="model the controller is designed on (default paper = eq. 1)")
     g.add_argument("--compensate-damping", action="store_true",

@@ -44,7 +44,7 @@ from furuta.studies.tune.objective import OBJECTIVES
 from furuta.studies.tune.optimizer import SIGMA0, ReplayError, default_popsize
 from furuta.studies.tune.problem import TuneDefinition
 from furuta.studies.tune.run import run_tune
-from furuta.studies.tune.space import FL_DP, TuneError, search_space
+from furuta.studies.tune.space import FL_DP, TuneError, check_tunable, search_space
 from furuta.studies.tune.store import GAINS_FILE, STATE_FILE, prepare_folder, read_state
 
 
@@ -150,6 +150,10 @@ def validate_tune(args) -> SimpleNamespace:
     controller, start, start_name = _start(args)
     if controller not in CONTROLLERS:
         raise CLIError(f"unknown controller {controller!r}; choose from {', '.join(CONTROLLERS)}")
+    try:
+        check_tunable(controller)
+    except TuneError as exc:
+        raise CLIError(f"--controller {exc}") from None
     if not reads_model(controller):
         raise CLIError(f"--controller {controller} is a constant voltage: it has no feedback "
                        "to tune, and its runs never balance; tune a swing-up controller")

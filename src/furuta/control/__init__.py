@@ -13,6 +13,7 @@ from furuta._lazy import lazy_exports
 __getattr__, __dir__ = lazy_exports(__name__, {
     "astrom": ("AstromFuruta",),
     "constant": ("Constant",),
+    "external": ("PythonLaw",),
     "feedback_linearization": ("controller_model", "fl_dp_params", "fl_voltage",
                                "fl_voltage_for_accel"),
     "gains": ("ControllerError", "GainInfo", "gain", "gains_of"),
@@ -30,7 +31,7 @@ __getattr__, __dir__ = lazy_exports(__name__, {
 
 __all__ = [
     "AstromFuruta", "Constant", "QuanserEnergy", "TECS", "TECSEnergy", "SimuRLacraEnergy", "LQR",
-    "Supervisor", "SwingLaw",
+    "Supervisor", "SwingLaw", "PythonLaw",
     "SWING_LAWS", "CONTROLLERS", "DEFAULT_GAINS", "GAINS", "build_controller",
     "ControllerError", "GainInfo", "gain", "gains_of", "controller_model", "fl_dp_params",
     "fl_voltage", "fl_voltage_for_accel", "DEFAULT_Q", "DEFAULT_R", "CTRL", "N_CTRL",

@@ -24,6 +24,7 @@ from numba import literal_unroll, njit
 from furuta._jit import JIT_INLINE, JIT_INLINE_NORC, controller_plugins
 from furuta.control.astrom import AstromFuruta
 from furuta.control.constant import Constant
+from furuta.control.external import PythonLaw
 from furuta.control.law import SwingLaw
 from furuta.control.quanser import QuanserEnergy
 from furuta.control.simurlacra import SimuRLacraEnergy
@@ -41,6 +42,7 @@ SWING_LAWS: tuple[type[SwingLaw], ...] = (
     TECSEnergy,
     SimuRLacraEnergy,
     TrajLQRLaw,
+    PythonLaw,
 ) + controller_plugins()
 
 _PLAIN = tuple(law for law in SWING_LAWS if not law.stateful())
@@ -55,6 +57,10 @@ _STEP_CODES = tuple(SWING_LAWS.index(law) for law in _WITH_STATE)
 _OWNERS = tuple(law for law in _WITH_STATE if getattr(law, "owns_balance", False))
 _BALANCING = tuple(law.compiled_balancing for law in _OWNERS)
 _OWN_CODES = tuple(SWING_LAWS.index(law) for law in _OWNERS)
+
+#: the packed code of a Python controller's law (:class:`~furuta.control.external.PythonLaw`):
+#: engines that cannot call Python refuse it
+PYTHON_CODE = SWING_LAWS.index(PythonLaw)
 
 #: the packed codes of the laws with memory
 STEP_CODES = frozenset(_STEP_CODES)
@@ -77,8 +83,9 @@ def law_code(law: SwingLaw | type[SwingLaw]) -> int:
 
 
 def law_named(name: str) -> type[SwingLaw] | None:
+    """The registered law whose ``--controller`` name is ``name``, or None."""
     for law in SWING_LAWS:
-        if law.name == name:
+        if law.name and law.name == name:
             return law
     return None
 

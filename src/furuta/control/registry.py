@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from furuta.control.constant import Constant
+from furuta.control.external import PythonLaw, make_python_controller, python_controllers
 from furuta.control.feedback_linearization import controller_model
 from furuta.control.gains import ControllerError, GainInfo, gains_of, markdown_table
 from furuta.control.laws import SWING_LAWS, law_named
@@ -35,13 +36,23 @@ def planned(name: str) -> bool:
     return owns_balance(law_named(name.partition("+")[0]))
 
 
+def is_python(name: str) -> bool:
+    """Whether controller ``name`` is a Python controller (``NAME`` or ``NAME+lqr``,
+    :mod:`furuta.control.external`): it runs in the engines that step the loop from Python."""
+    return name.partition("+")[0] in python_controllers()
+
+
 def _names() -> tuple[str, ...]:
     out = []
     for law in SWING_LAWS:
+        if getattr(law, "external", False):
+            continue
         if not owns_balance(law):
             out.append(law.name)
         if law.with_lqr:
             out.append(law.name + "+lqr")
+    for name in python_controllers():
+        out += [name, name + "+lqr"]
     return (*out, "lqr")
 
 
@@ -99,6 +110,8 @@ def reads_model(name: str) -> bool:
     """Whether controller ``name`` reads its model (every law but the constant voltage does;
     an LQR is designed on it)."""
     swing, _, bal = name.partition("+")
+    if is_python(name):  # its model is its LQR's
+        return bal == "lqr"
     return bal == "lqr" or swing == "lqr" or law_named(swing) is not Constant
 
 
@@ -167,7 +180,7 @@ def hands_over(name: str) -> bool:
 
 
 def build_controller(name: str, model: np.ndarray | Params, *, lqr_q=DEFAULT_Q, table=None,
-                     **gains) -> Supervisor:
+                     options: dict | None = None, **gains) -> Supervisor:
     """Build the controller named ``name``, designed on and carrying its model.
 
     The result is a :class:`~furuta.control.supervisor.Supervisor` designed on the controller's
@@ -188,6 +201,9 @@ def build_controller(name: str, model: np.ndarray | Params, *, lqr_q=DEFAULT_Q, 
     table : numpy.ndarray or None, default None
         The ready table of a law that is planned before the run (``traj+lqr``:
         ``furuta.studies.optimal.tracking.traj_lqr_controller`` makes it); None for the others.
+    options : dict or None, default None
+        A Python controller's own options (``policy``: ``{"path": FILE}``), handed to its
+        class; None for the others.
     **gains : float or None
         Gains by key (the ``--`` flags without dashes, e.g. ``kappa``, ``af_k``, ``catch``;
         :data:`furuta.control.registry.GAINS` lists them); None means the default.
@@ -222,6 +238,13 @@ def build_controller(name: str, model: np.ndarray | Params, *, lqr_q=DEFAULT_Q, 
         raise ControllerError(f"unknown controller gain {sorted(unknown)[0]!r}")
     g = {**DEFAULT_GAINS, **{k: v for k, v in gains.items() if v is not None}}
     swing_name, _, bal = name.partition("+")
+    if options is not None and not is_python(name):
+        raise ControllerError(f"{name} takes no options (only a Python controller does)")
+    if is_python(name):
+        swing = PythonLaw(controller=make_python_controller(swing_name, options))
+        balance = LQR.design(model, Q=lqr_q, R=LQRWeights(lqr_r=g["lqr_r"]).lqr_r) if bal else None
+        return Supervisor(swing=swing, balance=balance, model=model,
+                          **{i.field: g[i.key] for i in gains_of(Supervisor)})
     law = law_named(swing_name)
     if owns_balance(law):
         return Supervisor(swing=law(plan=table), balance=None, model=model,

@@ -319,6 +319,16 @@ class Supervisor:
         for part in ("swing", "balance"):
             obj = getattr(self, part)
             d[part] = None if obj is None else {"type": type(obj).__name__, **{
-                k: (list(v) if isinstance(v, tuple) else v) for k, v in obj.__dict__.items()
+                k: _plain_value(v) for k, v in obj.__dict__.items()
                 if k != "eigenvalues" and not isinstance(v, np.ndarray)}}
         return d
+
+
+def _plain_value(v):
+    """A part's setting as JSON data: tuples as lists, an object (a Python controller) by its
+    ``name`` or its type's name."""
+    if isinstance(v, tuple):
+        return list(v)
+    if v is None or isinstance(v, bool | int | float | str | list):
+        return v
+    return str(getattr(v, "name", "") or getattr(v, "__name__", "") or type(v).__name__)

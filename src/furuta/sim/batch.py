@@ -36,7 +36,7 @@ from furuta._inputs import (
 )
 from furuta._jit import JIT, JIT_INLINE_NORC, JIT_NORC, prefer_wide_vectors
 from furuta.constants import DEFAULT_RATE
-from furuta.control.laws import STEP_CODES, SWING_LAWS, TABLE_CODES
+from furuta.control.laws import PYTHON_CODE, STEP_CODES, SWING_LAWS, TABLE_CODES
 from furuta.control.supervisor import (
     C_CATCH,
     C_MODEL,
@@ -374,6 +374,9 @@ def run_batch(x0, plants, ctrls, sens, *, seeds=0, rate=DEFAULT_RATE, t_final=10
         return out
     order, bounds = lane_groups(counts, substeps)
     stride = max(1, min(num_threads(), len(bounds) - 1))
+    if PYTHON_CODE in set(np.unique(np.asarray(ctrls)[..., C_SWING]).tolist()):
+        raise ValueError("a Python controller cannot run in the compiled batch engine: run it "
+                         "with furuta.simulate(engine='python') or furuta.ClosedLoop")
     if tables is None and TABLE_CODES:
         codes = set(np.unique(np.asarray(ctrls)[..., C_SWING]).tolist())
         if codes & TABLE_CODES:

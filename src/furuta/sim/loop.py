@@ -51,19 +51,31 @@ def integrate(x, v, h, substeps, plant):
 
 
 @njit(**JIT_INLINE_NORC)
-def sample_control(k, n, t, x, filt, cstate, state, plant, c, pm, tab, s, T, ring, met):
-    """The discrete part of sample ``k`` of ``n`` at time ``t``: measure, control, hold length,
-    delay and amplifier, metrics.  ``cstate`` is the controller's state (the supervisor's and
-    its law's), ``tab`` the law's read-only table.  Returns ``(filt, cstate, state, v, h,
-    mode)``: the new filter, controller and generator states, the applied voltage, the hold
-    length (0 at the final sample) and the mode."""
-    y, filt, state = sense(x, s, filt, state, T)
+def sample_act(k, n, t, x, y, cstate, state, plant, c, pm, tab, s, T, ring, met):
+    """The second half of sample ``k`` of ``n`` at time ``t``, from the measurement ``y``:
+    control (:func:`~furuta.control.supervisor.supervise`), hold length, delay and amplifier,
+    metrics.  Returns ``(cstate, state, v, h, mode)``."""
     v_cmd, mode, cstate = supervise(c, pm, cstate, t, y, tab)
     h = 0.0
     if k < n:
         h, state = period_next(T, s, state)
     v = actuate(v_cmd, k, s, ring, plant)
     metrics_update(met, t, x, v, mode, h)
+    return cstate, state, v, h, mode
+
+
+@njit(**JIT_INLINE_NORC)
+def sample_control(k, n, t, x, filt, cstate, state, plant, c, pm, tab, s, T, ring, met):
+    """The discrete part of sample ``k`` of ``n`` at time ``t``: measure
+    (:func:`~furuta.sim.sensors.sense`), then :func:`sample_act` (control, hold length, delay
+    and amplifier, metrics).  ``cstate`` is the controller's state (the supervisor's and its
+    law's), ``tab`` the law's read-only table.  Returns ``(filt, cstate, state, v, h, mode)``:
+    the new filter, controller and generator states, the applied voltage, the hold length (0 at
+    the final sample) and the mode.  A runner of a Python controller calls the two halves with
+    the controller between them (:mod:`furuta.control.external`)."""
+    y, filt, state = sense(x, s, filt, state, T)
+    cstate, state, v, h, mode = sample_act(k, n, t, x, y, cstate, state, plant, c, pm, tab, s,
+                                           T, ring, met)
     return filt, cstate, state, v, h, mode
 
 

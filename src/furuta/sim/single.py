@@ -33,27 +33,24 @@ from furuta._inputs import (
     run_steps,
     sample_count,
 )
-from furuta.constants import CATCH, DEFAULT_RATE
+from furuta.constants import DEFAULT_RATE
+from furuta.control.external import PythonLaw, python_law_of
 from furuta.control.feedback_linearization import controller_model
 from furuta.control.registry import build_controller
-from furuta.control.supervisor import CTRL, MODE_SWING, Supervisor
+from furuta.control.supervisor import Supervisor
 from furuta.plant.dynamics import plant_array
 from furuta.plant.linearize import derivative
 from furuta.plant.params import Params
-from furuta.sim.loop import actuate, integrate, run_kernel
+from furuta.sim.loop import integrate, run_kernel
 from furuta.sim.metrics import (
     N_MET,
     check_divergence,
     check_initial_state,
     metrics_dict,
-    metrics_init,
-    metrics_update,
 )
 from furuta.sim.result import Result, SimulationError, SimulationTypeError
-from furuta.sim.sensors import FILTER0, IDEAL, N_SSTATE, Sensors, make_rng, period_next, sense
-from furuta.sim.stepper import STEP_STATE, fresh_step_state, step_function
-
-_STEP = STEP_STATE.at
+from furuta.sim.sensors import IDEAL, Sensors, make_rng
+from furuta.sim.stepper import ClosedLoop
 
 
 # ---- the public entry point ---------------------------------------------------------------------
@@ -79,8 +76,12 @@ def simulate(
     ``params``/``plant`` describe the simulated plant; ``controller_params``/``controller_plant``
     the controller's nominal model (default: the same parameters on the eq. (1) model).
     ``controller`` is a :class:`~furuta.control.supervisor.Supervisor` (default: TECS + LQR)
-    or, with ``engine="python"`` or ``"scipy"``, any callable ``f(t, y) -> volts`` of the
-    measurement.  A supervisor that carries its own model (``build_controller`` gives one) runs
+    or a bare Python controller, a callable ``f(t, y) -> volts`` of the measurement or an object
+    with ``step(t, y)``, which runs in the swing-up law's place of a supervisor without the
+    arm-limit stop (an open-loop input stays one; ``Supervisor(swing=PythonLaw(controller=f),
+    balance=None)`` has the stop, and ``build_controller`` gives registered Python controllers
+    with it; :mod:`furuta.control.external`).  A controller with Python in it runs in the
+    stepped loop (``engine="python"``, the same numbers): ``"compiled"`` hands it there.  A supervisor that carries its own model (``build_controller`` gives one) runs
     on that model; ``controller_params``, ``controller_plant`` and ``compensate_damping`` only
     describe it in the settings then.
 
@@ -99,7 +100,7 @@ def simulate(
         The simulated equations of motion: ``"paper"`` (eq. (1)) or ``"rigid"``.
     controller : Supervisor or callable or None, default None
         The controller (default ``build_controller("tecs+lqr", ...)``, the paper's law), or a
-        function ``f(t, y) -> volts`` with ``engine="python"`` or ``"scipy"``.
+        Python controller ``f(t, y) -> volts``.
     controller_params : Params or None, default None
         The controller's nominal parameters (default: ``params``).
     controller_plant : str, default "paper"
@@ -192,18 +193,27 @@ def simulate(
         raise SimulationError(f"{n + 1} samples ({56 * (n + 1) / 2**30:.3g} GiB) do not fit in "
                               "memory: lower the rate or t_final") from None
     met = np.zeros(N_MET)
-    packed = isinstance(controller, Supervisor)
-    if not packed and engine == "compiled":
-        raise SimulationError("a Python callable controller needs engine='python' or 'scipy'")
-    c = controller.pack(pm) if packed else None
-    tab = controller.table(rate) if packed else None
+    if not isinstance(controller, Supervisor):  # a bare Python controller: an open loop
+        try:
+            controller = Supervisor(swing=PythonLaw(controller=controller), balance=None,
+                                    arm_limit=0.0, model=pm)
+        except ValueError as exc:
+            raise SimulationError(str(exc)) from None
+    if python_law_of(controller) is not None and engine == "compiled":
+        engine = "python"  # the compiled loop cannot call Python: the stepped one, same numbers
     if engine == "compiled":
+        c = controller.pack(pm)
+        tab = controller.table(rate)
         with first_call("the closed-loop kernel", kernel=run_kernel):
             m = run_kernel(x0, p, c, tab, s, T, n, int(substeps), rng, True, out_t, out_x,
                            out_v, out_mode, met)
     else:
-        m = _run_python(x0, p, c, tab, controller, s, T, n, int(substeps), rng, out_t, out_x,
-                        out_v, out_mode, met, engine == "scipy")
+        loop = ClosedLoop(controller if own_model else controller.with_model(pm),
+                          params=params, plant=plant, sensors=sensors, rate=rate, seed=seed,
+                          n_samples=n)
+        m = _run_python(loop, x0, p, n, int(substeps), (out_t, out_x, out_v, out_mode),
+                        engine == "scipy")
+        met[:] = loop.metrics_array()
     settings = {
         "plant": plant, "controller_plant": controller_plant, "rate": rate, "t_final": t_final,
         "substeps": int(substeps), "engine": engine, "x0": x0.tolist(), "seed": seed,
@@ -216,70 +226,63 @@ def simulate(
                   metrics=metrics_dict(met), settings=settings, params=params, plant=p)
 
 
-def _describe(controller) -> dict:
-    if isinstance(controller, Supervisor):
-        return controller.describe()
-    return {"type": "python-callable", "name": getattr(controller, "__name__", "?")}
+def _describe(controller: Supervisor) -> dict:
+    return controller.describe()
 
 
-def _run_python(x0, p, c, tab, controller, s, T, n, substeps, rng, out_t, out_x, out_v,
-                out_mode, met, use_scipy):
+def stepped_metrics(controller: Supervisor, *, params: Params, plant: str, x0, t_final: float,
+                    rate: float, substeps: int, sensors: Sensors, seed: int) -> np.ndarray:
+    """The raw metric row (layout :data:`furuta.sim.metrics.MET`) of one run of ``controller``
+    (carrying its model) stepped from Python, without keeping the trajectory: the run that
+    ``simulate(engine="python")`` records, for a Python controller the only engine there is.
+    The arguments are :func:`simulate`'s, checked by the caller."""
+    n = sample_count(t_final, rate)
+    loop = ClosedLoop(controller, params=params, plant=plant, sensors=sensors, rate=rate,
+                      seed=seed, n_samples=n)
+    _run_python(loop, np.asarray(x0, dtype=float), plant_array(params, plant), n,
+                int(substeps), None, False)
+    return loop.metrics_array().copy()
+
+
+def _run_python(loop, x0, p, n, substeps, out, use_scipy):
     """The readable loop: :func:`run_kernel` step by step in Python.
 
-    With a packed controller each sample is one call of the stepper's compiled
-    :func:`~furuta.sim.stepper.step_kernel` (:func:`~furuta.sim.loop.sample_control`, the
-    discrete half of :func:`~furuta.sim.loop.closed_loop_sample`), followed by the hold
-    interval: RK4 (:func:`integrate`, bit-identical to the compiled kernel) or ``solve_ivp`` with
-    ``use_scipy``.  A Python callable ``controller(t, y) -> volts`` takes the supervisor's
-    place between the same compiled sensor, delay and amplifier functions.  Reusing the
-    stepper's kernel spares this engine a compilation of its own.
+    Each sample is one :meth:`ClosedLoop.step <furuta.sim.stepper.ClosedLoop.step>` (the
+    compiled :func:`~furuta.sim.loop.sample_control`, or its two halves around a Python
+    controller), followed by the hold interval: RK4 (:func:`integrate`, bit-identical to the
+    compiled kernel) or ``solve_ivp`` with ``use_scipy``.  ``out`` is ``(t, x, v, mode)``
+    arrays to record the run into, or None.  Returns the number of samples; the run's metrics
+    are the loop's.
     """
-    from scipy.integrate import solve_ivp  # scipy.integrate is slow to import: scipy engine only
+    if use_scipy:
+        from scipy.integrate import solve_ivp  # slow to import: the scipy engine only
 
     def derivative_at(_t, z, v, p):
         return derivative(z, v, p)
 
+    met = loop.metrics_array()
     x = tuple(float(v) for v in x0)
-    filt = FILTER0
-    state = np.uint64(rng[0])
-    ring = np.zeros(N_SSTATE)
-    metrics_init(met, c[CTRL.at.catch] if c is not None else CATCH)
     t = 0.0
-    st = fresh_step_state(c) if c is not None else None
-    kernel, tab = step_function(tab, c) if c is not None else (None, ())
     for k in range(n + 1):
-        out_t[k], out_x[k] = t, x
-        if c is not None:
-            rng[0] = state
-            kernel(t, x[0], x[1], x[2], x[3], n, p, c, *tab, s, T, st, rng, ring, met)
-            state = rng[0]
-            v, h, mode = float(st[_STEP.v]), float(st[_STEP.h]), int(st[_STEP.mode])
+        v = loop.step(t, x)
+        h = loop.hold
+        if out is not None:
+            out[0][k], out[1][k], out[2][k], out[3][k] = t, x, v, loop.mode_code
+        if k == n:
+            return n + 1
+        if use_scipy:
+            with np.errstate(all="ignore"):
+                sol = solve_ivp(derivative_at, (0.0, h), np.array(x), method="DOP853",
+                                args=(v, p), rtol=1e-11, atol=1e-11)
+            # a failed solve (step size collapsed on a runaway state) stops short of t + h:
+            # count it as divergence instead of going on from a stale state
+            x = tuple(float(z) for z in sol.y[:, -1]) if sol.success else (np.nan,) * 4
         else:
-            y, filt, state = sense(x, s, filt, np.uint64(state), T)
-            v_cmd, mode = float(controller(t, np.array(y))), MODE_SWING
-            h = 0.0
-            if k < n:
-                h, state = period_next(T, s, np.uint64(state))
-            v = actuate(v_cmd, k, s, ring, p)
-            metrics_update(met, t, x, v, mode, h)
-        going = k < n
-        if going:
-            if use_scipy:
-                with np.errstate(all="ignore"):
-                    sol = solve_ivp(derivative_at, (0.0, h), np.array(x), method="DOP853",
-                                    args=(v, p), rtol=1e-11, atol=1e-11)
-                # a failed solve (step size collapsed on a runaway state) stops short of
-                # t + h: count it as divergence instead of going on from a stale state
-                x = tuple(float(z) for z in sol.y[:, -1]) if sol.success else (np.nan,) * 4
-            else:
-                x = integrate(x, v, h, substeps, p)
-            t += h
-            going = check_divergence(x, t, met)
-        out_v[k], out_mode[k] = v, mode
-        if not going:
-            rng[0] = state
-            if k == n:
-                return n + 1
-            out_t[k + 1], out_x[k + 1], out_v[k + 1], out_mode[k + 1] = t, x, np.nan, mode
+            x = integrate(x, v, h, substeps, p)
+        t += h
+        if not check_divergence(x, t, met):
+            if out is not None:
+                out[0][k + 1], out[1][k + 1] = t, x
+                out[2][k + 1], out[3][k + 1] = np.nan, loop.mode_code
             return k + 2
     return n + 1

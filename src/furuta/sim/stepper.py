@@ -40,6 +40,7 @@ from furuta._inputs import (
 )
 from furuta._jit import JIT, JIT_INLINE_NORC
 from furuta.constants import DEFAULT_RATE
+from furuta.control.external import Held, python_law_of
 from furuta.control.laws import STEP_CODES
 from furuta.control.supervisor import (
     C_MODEL,
@@ -53,16 +54,17 @@ from furuta.control.supervisor import (
 from furuta.layout import Layout
 from furuta.plant.dynamics import plant_array
 from furuta.plant.params import Params
-from furuta.sim.loop import sample_control
+from furuta.sim.loop import sample_act, sample_control
 from furuta.sim.metrics import N_MET, metrics_dict, metrics_init
 from furuta.sim.result import SimulationError, SimulationTypeError
-from furuta.sim.sensors import FILTER0, IDEAL, N_SSTATE, Sensors, make_rng
+from furuta.sim.sensors import FILTER0, IDEAL, N_SSTATE, Sensors, make_rng, sense
 
 #: what a stepped loop carries between samples besides the delay ring and the metrics
 STEP_STATE = Layout("step-state", [("filter", len(FILTER0)), ("cstate", N_CSTATE), "k", "t",
                                    "v", "h", "mode"])
 _F, _CS = STEP_STATE.at.filter, STEP_STATE.at.cstate
 _A = STEP_STATE.at
+_STOPPED = _CS + 1  # the supervisor's latched stop (CSTATE's second slot)
 #: sample count standing for "no planned end" (the final sample of a run holds no interval)
 ENDLESS = 2**62
 
@@ -102,6 +104,38 @@ def step_kernel(t, x0, x1, x2, x3, n, plant, c, s, T, st, rng, ring, met):
 def step_kernel_table(t, x0, x1, x2, x3, n, plant, c, tab, s, T, st, rng, ring, met):
     """:func:`step_kernel` for a controller whose law reads the table ``tab`` (read-only)."""
     _step(t, x0, x1, x2, x3, n, plant, c, tab, s, T, st, rng, ring, met)
+
+
+@njit(**JIT)
+def measure_kernel(x0, x1, x2, x3, s, T, st, rng, y):
+    """The first half of a stepped sample of a Python controller: the sensors read the state
+    ``(x0, x1, x2, x3)`` (:func:`~furuta.sim.sensors.sense`, the filter carried in ``st``, the
+    generator in ``rng[0]``) and the measurement is written into ``y``."""
+    filt = (st[_F], st[_F + 1], st[_F + 2], st[_F + 3], st[_F + 4])
+    yy, filt, state = sense((x0, x1, x2, x3), s, filt, rng[0], T)
+    rng[0] = state
+    st[_F], st[_F + 1], st[_F + 2], st[_F + 3], st[_F + 4] = filt
+    y[0], y[1], y[2], y[3] = yy
+
+
+@njit(**JIT)
+def act_kernel(t, x0, x1, x2, x3, n, plant, c, tab, s, T, st, rng, ring, met, y):
+    """The second half: :func:`~furuta.sim.loop.sample_act` from the measurement ``y``, the
+    Python controller's voltage in ``tab[0]``; writes into ``st`` as :func:`step_kernel` does.
+    The two halves are :func:`~furuta.sim.loop.sample_control`'s, in its order."""
+    k = int(st[_A.k])
+    cstate = CSTATE0
+    for q in range(N_CSTATE):
+        cstate = tuple_setitem(cstate, q, st[_CS + q])
+    cstate, state, v, h, mode = sample_act(k, n, t, (x0, x1, x2, x3), (y[0], y[1], y[2], y[3]),
+                                           cstate, rng[0], plant, c, c[C_MODEL:], tab, s, T,
+                                           ring, met)
+    rng[0] = state
+    for q in range(N_CSTATE):
+        st[_CS + q] = cstate[q]
+    st[_A.v], st[_A.h], st[_A.mode] = v, h, mode
+    st[_A.t] = t + h
+    st[_A.k] = k + 1
 
 
 def _plain(tab: np.ndarray, c: np.ndarray) -> bool:
@@ -201,6 +235,15 @@ class ClosedLoop:
         # None: the kernel without a table argument
         self._tab = None if _plain(tab, self._c) else tab
         self._s = sensors.pack()
+        law = python_law_of(controller)
+        self._held = None
+        if law is not None:  # a Python controller: its voltage goes in through the input slot
+            try:
+                self._held = Held(law.controller, self.rate, sensors)
+            except ValueError as exc:
+                raise SimulationError(str(exc)) from None
+            self._tab = np.zeros(1)
+            self._y = np.zeros(4)
         self.reset()
 
     def reset(self) -> None:
@@ -213,6 +256,9 @@ class ClosedLoop:
         self._ring = np.zeros(N_SSTATE)
         self._met = np.zeros(N_MET)
         metrics_init(self._met, self._c[CTRL.at.catch])
+        if self._held is not None:
+            self._held.reset()
+            self._tab[0] = 0.0
 
     def step(self, t: float, x) -> float:
         """One sample at time ``t`` [s]: the voltage applied from now until the next sample.
@@ -238,6 +284,9 @@ class ClosedLoop:
         >>> loop.step(0.0, (0.0, 0.0, 0.0, 0.0))
         2.0
         """
+        if self._held is not None:
+            return self._step_python(float(t), float(x[0]), float(x[1]), float(x[2]),
+                                     float(x[3]))
         if self._tab is None:
             step_kernel(float(t), float(x[0]), float(x[1]), float(x[2]), float(x[3]),
                         self.n_samples, self._plant, self._c, self._s, self.period, self._st,
@@ -247,6 +296,16 @@ class ClosedLoop:
                               self.n_samples, self._plant, self._c, self._tab, self._s,
                               self.period, self._st, self._rng, self._ring, self._met)
         return float(self._st[_A.v])
+
+    def _step_python(self, t: float, x0: float, x1: float, x2: float, x3: float) -> float:
+        """A sample of a Python controller: measure, call it (until the stop), act."""
+        st = self._st
+        measure_kernel(x0, x1, x2, x3, self._s, self.period, st, self._rng, self._y)
+        if st[_STOPPED] == 0.0:
+            self._tab[0] = self._held(t, self._y.copy())
+        act_kernel(t, x0, x1, x2, x3, self.n_samples, self._plant, self._c, self._tab, self._s,
+                   self.period, st, self._rng, self._ring, self._met, self._y)
+        return float(st[_A.v])
 
     def step_angles(self, t: float, theta: float, alpha: float) -> float:
         """Take one sample from the measured angles only, like an encoder reading.
@@ -304,6 +363,19 @@ class ClosedLoop:
         """The supervisor's mode at the last sample as an integer: 0 swing, 1 balance, 2 kick,
         3 stopped (the ``mode`` column of a result)."""
         return int(self._st[_A.mode])
+
+    def metrics_array(self) -> np.ndarray:
+        """The run's metrics so far as the raw row the engines accumulate.
+
+        The layout :data:`furuta.sim.metrics.MET`, as a row of ``run_batch``: the loop's own
+        array, live.
+
+        Returns
+        -------
+        numpy.ndarray
+            The metric row (not a copy: it changes with every step).
+        """
+        return self._met
 
     def metrics(self) -> dict:
         """The run's metrics so far.

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from furuta.constants import ARM_LIMIT_DEG, DEFAULT_RATE
-from furuta.control.registry import DEFAULT_GAINS
+from furuta.control.registry import DEFAULT_GAINS, is_python
 from furuta.plant.dynamics import plant_array
 from furuta.plant.params import Params, get_preset
 from furuta.plant.uncertainty.sets import (  # noqa: F401  (re-exported: the study's sets)
@@ -47,6 +47,7 @@ from furuta.sim.metrics import (
 from furuta.sim.sensors import IDEAL, QUBE, Sensors
 from furuta.studies.robustness.bound import ratio_to_bound, sample_bounds
 from furuta.studies.robustness.controllers import StudyController, study_controllers
+from furuta.studies.robustness.stepped import progress_lines, run_stepped
 
 
 def study_sensors() -> Sensors:
@@ -219,14 +220,25 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
     samples = sample(n_samples, seed)
     nominal = centre
     sensors = study_sensors()
-    packed = [sc.pack(design or nominal) for sc in controllers]
-    tables = [sc.tables(design or nominal, samples.rate, sensors) for sc in controllers]
+    compiled = [sc for sc in controllers if not is_python(sc.name)]
+    packed = [sc.pack(design or nominal) for sc in compiled]
+    tables = [sc.tables(design or nominal, samples.rate, sensors) for sc in compiled]
     say(f"robustness: {len(samples)} samples x {len(controllers)} controllers x "
         f"{len(plants)} plants = {len(samples) * len(controllers) * len(plants)} runs "
         f"of {t_final:g} s")
     t0 = time.perf_counter()
-    grid = run_grid(samples, packed, plants, sensors, t_final, tables)
-    say(f"  done in {time.perf_counter() - t0:.1f} s")
+    grid = run_grid(samples, packed, plants, sensors, t_final, tables) if compiled else None
+    if compiled:
+        say(f"  done in {time.perf_counter() - t0:.1f} s")
+    stepped = {}  # the Python controllers' rows: every sample stepped from Python
+    for sc in controllers:
+        if is_python(sc.name):
+            ctrl = sc.build(design or nominal)
+            for kind in plants:
+                tell = progress_lines(progress, f"{sc.label}, {kind} (stepped from Python)",
+                                      len(samples), say)
+                stepped[(sc.label, kind)] = run_stepped(ctrl, samples, kind, sensors, t_final,
+                                                        tell)
     bounds = {}
     if bound:
         say(f"robustness: the time-optimal swing-up of each sample ({len(samples)} x "
@@ -235,8 +247,9 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
                   for kind in plants}
     results, metrics = [], {}
     for i, kind in enumerate(plants):
-        for j, sc in enumerate(controllers):
-            met = grid[i, j]
+        for sc in controllers:
+            met = (stepped[(sc.label, kind)] if is_python(sc.name)
+                   else grid[i, compiled.index(sc)])
             row = {"label": sc.label, "controller": sc.name, "gains": sc.gains,
                    "model_changes": sc.model_changes,
                    "compensate_damping": sc.compensate_damping, "plant": kind,

@@ -22,7 +22,7 @@ import numpy as np
 from furuta import __version__
 from furuta._inputs import InputError, loads_json
 from furuta.constants import DEFAULT_RATE
-from furuta.control.registry import CONTROLLERS, DEFAULT_GAINS, planned
+from furuta.control.registry import CONTROLLERS, DEFAULT_GAINS, is_python, planned
 from furuta.plant.dynamics import PLANTS
 from furuta.plant.params import FIELDS, ParameterError, preset_digest
 from furuta.sim.sensors import Sensors
@@ -294,6 +294,10 @@ class SweepDefinition:
         if self.controller not in CONTROLLERS:
             raise SweepError(f"unknown controller {self.controller!r}; choose from "
                              f"{', '.join(CONTROLLERS)}")
+        if is_python(self.controller):
+            raise SweepError(f"{self.controller} is a Python controller, and a sweep runs in the "
+                             "compiled batch engine, which cannot call Python: run it with "
+                             "furuta simulate or furuta robustness --controller")
         if planned(self.controller):
             raise SweepError(f"a sweep does not plan {self.controller} yet: run it with "
                              "furuta simulate, run, lab or robustness")

@@ -31,6 +31,7 @@ from furuta.control.registry import (
     effective_gains,
     gains_used_by,
     hands_over,
+    is_python,
     planned,
     reads_damping,
 )
@@ -178,6 +179,21 @@ def parse_param(spec: str) -> tuple[str, float, float, bool | None]:
     return name, lo, hi, scale
 
 
+def check_tunable(controller: str) -> None:
+    """Refuse a controller that tuning cannot run or has nothing to tune in (a
+    :class:`TuneError` naming why): an unknown name, a Python controller (tuning runs in the
+    compiled batch engine), a planned controller (its gains are its plan's)."""
+    if controller not in CONTROLLERS:
+        raise TuneError(f"unknown controller {controller!r}; choose from "
+                        f"{', '.join(CONTROLLERS)}")
+    if is_python(controller):
+        raise TuneError(f"{controller} is a Python controller, and tuning runs in the compiled "
+                        "batch engine, which cannot call Python: tune a compiled law")
+    if planned(controller):
+        raise TuneError(f"{controller} has no gains to tune (its gains are its plan's): tune "
+                        "another controller")
+
+
 def search_space(controller: str, params: list[str] | tuple[str, ...] = (), *,
                  fl_dp: bool = False) -> tuple[Dim, ...]:
     """The dimensions searched for ``controller``: with ``params`` (``--param`` specs),
@@ -186,12 +202,7 @@ def search_space(controller: str, params: list[str] | tuple[str, ...] = (), *,
     is not a gain like the others: any value of it switches the linearization's friction
     compensation on (the model's arm damping and dry friction too), so a search that starts
     without it cannot start "near" it.  Raises :class:`TuneError` naming the problem."""
-    if controller not in CONTROLLERS:
-        raise TuneError(f"unknown controller {controller!r}; choose from "
-                        f"{', '.join(CONTROLLERS)}")
-    if planned(controller):
-        raise TuneError(f"{controller} has no gains to tune (its gains are its plan's): tune "
-                        "another controller")
+    check_tunable(controller)
     keys = tunable_keys(controller)
     if not params:
         dims = []

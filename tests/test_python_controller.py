@@ -1,0 +1,227 @@
+"""A controller written in Python runs inside the compiled supervisor on every path that steps
+the loop from Python (furuta.control.external): the same stop, hand-over, metrics and numbers.
+
+The toy Python controller of ``tests/plugins/toy_python.py`` is registered the way another
+package registers one (``FURUTA_CONTROLLER_PLUGINS``, set by ``tests/conftest.py``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+import toy_python  # noqa: I001  (on sys.path through tests/conftest.py)
+from hardware_support import (
+    RATE,
+    STOP_ORDER,
+    hil_run,
+    install_fake,
+    left_safe,
+    realistic,
+    stop_tail,
+)
+
+import furuta
+from furuta.cli import main
+from furuta.control import CONTROLLERS, build_controller
+from furuta.control.constant import Constant
+from furuta.control.external import PythonLaw
+from furuta.control.gains import ControllerError
+from furuta.control.supervisor import MODE_BALANCE, MODE_STOPPED, Supervisor
+from furuta.hardware import ControllerPolicy, FakeClock, Session, VirtualQube, host_sensors
+from furuta.plant.dynamics import plant_array
+from furuta.sim.batch import run_batch
+from furuta.sim.result import SimulationError
+
+PARAMS = furuta.Params()
+PM = furuta.controller_model(plant_array(PARAMS))
+NOISY = furuta.Sensors(counts=2048, filter=True, noise_theta=1e-3, noise_alpha=1e-3,
+                       jitter=2e-5, delay=1)
+
+
+def python_supervisor(fn, **kw) -> Supervisor:
+    return Supervisor(swing=PythonLaw(controller=fn), balance=None, model=PM, **kw)
+
+
+def test_the_plugin_is_registered_with_and_without_the_lqr():
+    assert [c for c in CONTROLLERS if c.startswith("toypd")] == ["toypd", "toypd+lqr"]
+    c = build_controller("toypd+lqr", PM)
+    assert isinstance(c.swing, PythonLaw) and isinstance(c.swing.controller, toy_python.ToyPD)
+    assert c.balance is not None and c.describe()["swing"] == {"type": "PythonLaw",
+                                                               "controller": "toypd"}
+    assert build_controller("toypd", PM).balance is None
+    with pytest.raises(ControllerError, match="takes no options"):
+        build_controller("tecs+lqr", PM, options={"path": "x"})
+    with pytest.raises(ControllerError, match="unexpected keyword"):
+        build_controller("toypd", PM, options={"nonsense": 1})
+
+
+@pytest.mark.parametrize("sensors", [furuta.IDEAL, NOISY], ids=["ideal", "noisy"])
+def test_a_python_copy_of_a_compiled_law_gives_its_run_bit_for_bit(sensors):
+    """The two halves of the per-sample function around a Python call are the whole: a Python
+    function returning the constant law's voltage gives the compiled run of that law, state,
+    voltages, modes and metrics, with noise, jitter and a delay line drawing random numbers."""
+    kw = dict(params=PARAMS, x0=(0.01, 0.3, 0.0, 0.0), t_final=1.5, rate=500.0,
+              sensors=sensors, seed=7)
+    ref = furuta.simulate(controller=Supervisor(swing=Constant(voltage=1.5), balance=None,
+                                                model=PM), **kw)
+    got = furuta.simulate(controller=python_supervisor(lambda t, y: 1.5), **kw)
+    assert got.settings["engine"] == "python"  # the compiled loop cannot call Python
+    for a, b in ((got.x, ref.x), (got.voltage, ref.voltage), (got.mode, ref.mode)):
+        assert np.array_equal(a, b)
+    assert got.metrics == ref.metrics
+
+
+def test_the_controller_is_called_at_its_rate_and_its_voltage_held():
+    ctrl = build_controller("toypd", PM)
+    pd = ctrl.swing.controller
+    loop = furuta.ClosedLoop(ctrl, params=PARAMS, rate=1000.0)
+    for k in range(25):  # a 100 Hz controller in a 1 kHz loop: samples 0, 10, 20
+        loop.step(k * 1e-3, (0.1 * k, 0.0, 0.0, 0.0))
+    assert pd.calls == 3 and pd.resets == 1
+    loop.reset()
+    assert pd.resets == 2 and pd.calls == 0
+    v = [loop.step(k * 1e-3, (0.5, 0.0, 0.0, 0.0)) for k in range(3)]
+    assert v == [1.0 - 2.0 * 0.5] * 3
+    with pytest.raises(SimulationError, match="does not divide the loop rate 250 Hz"):
+        furuta.ClosedLoop(ctrl, params=PARAMS, rate=250.0)
+
+
+def test_the_supervisors_stop_latches_and_the_controller_is_no_longer_called():
+    calls = []
+
+    def push(t, y):
+        calls.append(t)
+        return 3.0
+
+    ctrl = python_supervisor(push, arm_limit=math.radians(20.0))
+    r = furuta.simulate(controller=ctrl, x0=(0.0, 0.0, 0.0, 0.0), t_final=2.0, rate=500.0)
+    stop = r.metrics["arm_limit_at"]
+    assert r.metrics["status"] == "arm_limit" and stop is not None
+    k = int(np.argmax(r.mode == MODE_STOPPED))
+    assert np.all(r.voltage[k:] == 0.0) and np.all(r.mode[k:] == MODE_STOPPED)
+    # called up to the sample that latches the stop (measured before the supervisor decides)
+    assert len(calls) == k + 1 and calls[-1] == r.t[k] == stop
+
+
+def test_near_upright_the_lqr_takes_over_from_the_python_controller():
+    x0 = (0.02, math.pi - 0.05, 0.0, 0.0)
+    kw = dict(params=PARAMS, x0=x0, t_final=2.0, rate=500.0)
+    got = furuta.simulate(controller=build_controller("toypd+lqr", PM), **kw)
+    ref = furuta.simulate(controller=build_controller("lqr", PM), **kw)
+    assert np.all(got.mode == MODE_BALANCE)
+    assert np.array_equal(got.voltage, ref.voltage) and got.metrics["balanced"]
+
+
+def test_a_failing_or_nan_controller_is_one_line():
+    with pytest.raises(ControllerError, match=r"returned nan V at t = 0\.0000 s"):
+        furuta.simulate(controller=lambda t, y: math.nan, t_final=0.1)
+    with pytest.raises(ControllerError, match="a Python controller must be"):
+        PythonLaw(controller=3.0)
+
+    class Refuses:
+        name = "refuses"
+
+        def step(self, t, y):
+            return 0.0
+
+        def check_run(self, rate, sensors):
+            return f"trained at 100 Hz, not {rate:g} Hz" if rate != 100.0 else None
+
+    with pytest.raises(SimulationError, match="trained at 100 Hz, not 500 Hz"):
+        furuta.ClosedLoop(python_supervisor(Refuses()), rate=500.0)
+
+
+def test_the_batch_engine_refuses_a_python_controller():
+    with pytest.raises(ValueError, match="cannot run in the compiled batch engine"):
+        run_batch(np.array([[0.0, 0.1, 0.0, 0.0]]), plant_array(PARAMS),
+                  build_controller("toypd", PM).pack(), furuta.IDEAL.pack(), t_final=0.01)
+
+
+def _cli(*argv) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(list(argv))
+        except SystemExit as exc:
+            rc = exc.code
+    return rc, out.getvalue(), err.getvalue()
+
+
+def test_the_command_line_simulates_it_and_refuses_what_cannot_run_it(tmp_path):
+    rc, out, _ = _cli("simulate", "--controller", "toypd+lqr", "--t-final", "1", "--json")
+    assert rc == 0 and json.loads(out)["controller"] == "toypd+lqr"
+    for argv, words in (
+        (("sweep", "--controller", "toypd", "--out", str(tmp_path / "s")), "cannot call Python"),
+        (("tune", "--controller", "toypd", "--out", str(tmp_path / "t")), "cannot call Python"),
+        (("simulate", "--controller", "toypd", "--policy", "p.npz"), "--policy has no effect"),
+    ):
+        rc, _, err = _cli(*argv)
+        assert rc == 2 and words in err and err.count("\n") == 1, err
+    assert not (tmp_path / "s").exists() and not (tmp_path / "t").exists()
+
+
+def test_the_robustness_study_runs_it_as_a_row(tmp_path):
+    rc, _, err = _cli("robustness", "--controller", "toypd+lqr", "--samples", "2",
+                      "--plant", "paper", "--out", str(tmp_path))
+    assert rc == 0, err
+    rows = json.loads((tmp_path / "robustness.json").read_text())["results"]
+    assert [r["label"] for r in rows] == ["toypd+lqr"] and rows[0]["n"] == 2
+    assert "stepped from Python" in err
+
+
+def test_the_real_time_loop_runs_it_as_simulate_does():
+    params, sensors = realistic()
+    ctrl = build_controller("toypd+lqr", furuta.controller_model(plant_array(params)))
+    t_final, x0 = 1.0, (0.02, 0.1, 0.0, 0.0)
+    n = int(round(t_final * RATE))
+    ref = furuta.simulate(params=params, controller=ctrl, x0=x0, t_final=t_final, rate=RATE,
+                          sensors=sensors)
+    q = VirtualQube(params, sensors=sensors, x0=x0,
+                                    clock=FakeClock(), record=True)
+    cl = furuta.ClosedLoop(ctrl, params=params, sensors=host_sensors(sensors), rate=RATE,
+                           n_samples=n)
+    with Session(q, RATE) as s:
+        s.start()
+        log = s.run(ControllerPolicy(cl), n)
+    assert log.stop_reason == "t_final" and np.array_equal(log.cols["voltage"], ref.voltage)
+
+
+@pytest.fixture
+def qh(monkeypatch):
+    yield from install_fake(monkeypatch)
+
+
+def test_a_python_controller_that_raises_on_a_qube_leaves_it_safe(qh):
+    """An exception inside the Python controller, mid-run on a (fake) QUBE: the one safe stop
+    (0 V, amplifier off, card closed) and the exception raised with the log."""
+    def boom(t, y):
+        if t > 0.05:
+            raise ZeroDivisionError("boom")
+        return 1.0
+
+    params, sensors = realistic()
+    n = 100
+    cl = furuta.ClosedLoop(python_supervisor(boom), params=params, sensors=host_sensors(sensors),
+                           rate=RATE, n_samples=n)
+    out, q, card = hil_run(qh, ControllerPolicy(cl), n)
+    assert isinstance(out, ZeroDivisionError)
+    assert left_safe(card) and stop_tail(card) == STOP_ORDER and q.stops == 1
+
+
+def test_the_lab_runs_it_as_the_command_line_does(tmp_path):
+    from furuta.cli.lab import plan_simulation  # the lab's planner, as furuta lab builds it
+    from furuta.lab import Settings, SimRun
+
+    plan = plan_simulation(Settings(controller="toypd+lqr", fidelity="realistic", seed=3,
+                                    t_final=1.0))
+    run = SimRun(plan)
+    while not run.done:
+        run.advance(math.inf, 10**6)
+    out = tmp_path / "ref.csv"
+    assert main([*plan.command[1:], "--output", str(out)]) == 0
+    assert run.csv() == out.read_bytes()
