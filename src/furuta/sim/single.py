@@ -81,7 +81,8 @@ def simulate(
     arm-limit stop (an open-loop input stays one; ``Supervisor(swing=PythonLaw(controller=f),
     balance=None)`` has the stop, and ``build_controller`` gives registered Python controllers
     with it; :mod:`furuta.control.external`).  A controller with Python in it runs in the
-    stepped loop (``engine="python"``, the same numbers): ``"compiled"`` hands it there.  A supervisor that carries its own model (``build_controller`` gives one) runs
+    stepped loop (``engine="python"``, the same numbers): ``"compiled"`` hands it there.  A
+    supervisor that carries its own model (``build_controller`` gives one) runs
     on that model; ``controller_params``, ``controller_plant`` and ``compensate_damping`` only
     describe it in the settings then.
 
