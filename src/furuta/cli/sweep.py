@@ -47,8 +47,9 @@ from furuta.cli.common import (
     seed_number,
 )
 from furuta.cli.options import add_controller_options, add_plant_options
+from furuta.cli.tracking import TRAJ_LQR, PlanFailed, check_tracking_options
 from furuta.control.gains import ControllerError
-from furuta.control.registry import GAINS, reads_damping
+from furuta.control.registry import GAINS, planned, reads_damping
 from furuta.plant.params import ParameterError
 from furuta.studies.sweep.backends import BackendError, DaskBackend, LocalBackend, check_address
 from furuta.studies.sweep.definition import (
@@ -89,6 +90,9 @@ def register(subparsers) -> None:
     add_plant_options(p)
     add_controller_options(p)
     g = p.add_argument_group("sweep")
+    g.add_argument("--margin", type=finite_number, metavar="F",
+                   help=f"{TRAJ_LQR}: the share of the voltage limit its swing-up is planned at "
+                        "(default 0.85; sweep it with --param margin=...)")
     g.add_argument("--param", action="append", default=[], metavar="NAME=START:STOP:N",
                    help="grid dimension (repeatable; the grid is the Cartesian product)")
     g.add_argument("--sample", action="append", default=[], metavar="NAME=LOW:HIGH",
@@ -133,6 +137,7 @@ def definition_from_args(args, *, check: bool = True) -> SweepDefinition:
             fidelity=args.fidelity, rate=effective_rate(args), substeps=args.substeps,
             controller_plant=args.controller_plant, compensate_damping=args.compensate_damping,
             fl_dp=args.fl_dp, controller_preset=controller_preset(args),
+            margin=getattr(args, "margin", None),
             gains={k: v for k, v in controller_gains(args).items() if v is not None}, x0=x0,
             t_final=args.t_final, grid=[parse_grid(s) for s in args.param],
             sample=[parse_sample(s) for s in args.sample], samples=args.samples,
@@ -144,6 +149,8 @@ def definition_from_args(args, *, check: bool = True) -> SweepDefinition:
 def _flag_setting(args, name: str) -> str | None:
     """The option, besides the sweep, that sets the swept ``name`` (None if none does)."""
     kind = kind_of(name)
+    if name == "margin":
+        return "--margin" if getattr(args, "margin", None) is not None else None
     if kind == "gain":
         if gain_set_flag(args, name):
             return gain_set_flag(args, name)
@@ -188,8 +195,9 @@ def check_sweep_options(args, defn: SweepDefinition) -> None:
                            f"{plant_field(name)}: give one of them (--mc perturbs "
                            f"{', '.join(MC_DEFAULT)})")
         if kind_of(name) == "gain":
-            used = reads_damping(defn.controller) if name == "fl_dp" else (
-                name in effective_gains(defn.controller))
+            used = (defn.controller == TRAJ_LQR if name == "margin" else
+                    reads_damping(defn.controller) and not planned(defn.controller)
+                    if name == "fl_dp" else name in effective_gains(defn.controller))
             if not used:
                 raise CLIError(f"{option} {name}=... has no effect on --controller "
                                f"{defn.controller}: sweep a gain it uses")
@@ -227,7 +235,8 @@ def validate_sweep(args) -> SimpleNamespace:
     will draw its figures starts before the last, slowest check (it writes nothing until asked;
     the plan holds it)."""
     check_plant_option(args.plant)
-    check_controller_options(args)
+    if not check_tracking_options(args):
+        check_controller_options(args)
     check_output_folder(args.out)
     if args.scheduler is not None:
         try:
@@ -261,6 +270,8 @@ def validate_sweep(args) -> SimpleNamespace:
             warnings.warn(seed_has_no_effect("sweep", "no --sample, no --mc, and its sensors "
                                              "add no noise and no sample-time jitter"),
                           stacklevel=1)
+        if defn.controller == TRAJ_LQR:  # every value checked: the plans, before any run
+            plan_sweep(prepared(defn), quiet=args.json)
     except SweepError as exc:
         painter.close()
         raise CLIError(str(exc)) from None
@@ -268,6 +279,28 @@ def validate_sweep(args) -> SimpleNamespace:
         painter.close()
         raise
     return SimpleNamespace(defn=defn, steps=steps, painter=painter)
+
+
+def plan_sweep(prep, quiet: bool = False) -> int:
+    """Make the plans of a sweep of ``traj+lqr`` (:mod:`furuta.studies.sweep.planned`), one
+    progress line each on stderr (none when ``quiet``); a plan that IPOPT cannot solve is one
+    line naming its status, exit code 1.  Returns the number of plans."""
+    from furuta.studies.optimal.tracking.design import OptimalError, PlanError  # lazy: CasADi
+
+    def report(i: int, n: int, settings) -> None:
+        rate, margin, _ = settings
+        if not quiet:
+            first = (" (a plan solve of a few seconds each the first time, then cached)"
+                     if i == 0 else "")
+            print(f"furuta sweep: {TRAJ_LQR}: plan {i + 1}/{n} at {rate:g} Hz, margin "
+                  f"{margin:g}{first}", file=sys.stderr, flush=True)
+
+    try:
+        return prep.plan_all(report)
+    except PlanError as exc:
+        raise PlanFailed(f"{TRAJ_LQR}: {exc}") from None
+    except (OptimalError, ValueError) as exc:
+        raise CLIError(f"{TRAJ_LQR}: {exc}") from None
 
 
 def _interrupted(args, defn: SweepDefinition) -> int:

@@ -34,6 +34,11 @@ GAIN_NAMES: tuple[str, ...] = tuple(DEFAULT_GAINS)
 #: the controller's model: ``fl_dp`` is ``--fl-dp`` (the pendulum damping its linearization
 #: cancels); swept like a gain, each value designs the controller (and its LQR) on that model
 MODEL_NAMES: tuple[str, ...] = ("fl_dp",)
+#: the plan of ``traj+lqr`` (docs/tracking.md): ``margin`` is ``--margin``, the share of the
+#: voltage limit the swing-up is planned at; each value is a plan of its own
+PLAN_NAMES: tuple[str, ...] = ("margin",)
+#: the controller planned before the run
+TRAJ_LQR = "traj+lqr"
 #: initial state components, x0 = [theta0, alpha0, theta_dot0, alpha_dot0]
 X0_NAMES: tuple[str, ...] = ("theta0", "alpha0", "theta_dot0", "alpha_dot0")
 #: plant parameters (the plant changes, the controller keeps the nominal model)
@@ -67,7 +72,7 @@ class SweepError(ValueError):
 def kind_of(name: str) -> str:
     """``"gain"``, ``"x0"``, ``"plant"``, ``"sensor"``, ``"mc"`` or ``"rate"``; unknown names
     raise."""
-    if name in GAIN_NAMES or name in MODEL_NAMES:
+    if name in GAIN_NAMES or name in MODEL_NAMES or name in PLAN_NAMES:
         return "gain"
     if name in X0_NAMES:
         return "x0"
@@ -79,13 +84,13 @@ def kind_of(name: str) -> str:
         return "rate"
     if name.startswith(MC_PREFIX) and name[len(MC_PREFIX):] in PLANT_NAMES:
         return "mc"
-    known = [*GAIN_NAMES, *MODEL_NAMES, *X0_NAMES, *PLANT_NAMES, *SENSOR_NAMES, "rate",
+    known = [*GAIN_NAMES, *MODEL_NAMES, *PLAN_NAMES, *X0_NAMES, *PLANT_NAMES, *SENSOR_NAMES, "rate",
              *(MC_PREFIX + p for p in PLANT_NAMES)]
     near = difflib.get_close_matches(name, known, n=1)
     hint = f" (did you mean {near[0]}?)" if near else ""
     raise SweepError(
         f"unknown sweep parameter {name!r}{hint}; sweepable: gains {', '.join(GAIN_NAMES)}, "
-        f"{', '.join(MODEL_NAMES)}; "
+        f"{', '.join(MODEL_NAMES)}; {', '.join(PLAN_NAMES)} ({TRAJ_LQR}); "
         f"initial state {', '.join(X0_NAMES)}; any plant parameter ({', '.join(PLANT_NAMES)}); "
         f"sensors ({', '.join(SENSOR_NAMES)}); rate; mc_<plant parameter> (percent)")
 
@@ -230,7 +235,8 @@ class SweepDefinition:
     ``preset_digest`` and ``controller_preset_digest`` are the digests of its values
     (:func:`furuta.plant.params.preset_digest`, computed when not given), so that a sweep is
     resumed only on the same values and a worker refuses a file that has changed.
-    ``chunk_size=None`` picks :func:`auto_chunk_size`.  Build one with
+    ``margin`` is ``--margin`` of ``traj+lqr`` (None: its default; refused with another
+    controller).  ``chunk_size=None`` picks :func:`auto_chunk_size`.  Build one with
     :func:`furuta.studies.sweep.make_definition` (which also checks every value against the
     plant, the controller and the sensors), or read one with :meth:`from_json`.
     """
@@ -254,6 +260,7 @@ class SweepDefinition:
     mc: float | None = None
     fl_dp: float | None = None
     controller_preset: str | None = None
+    margin: float | None = None
     chunk_size: int | None = None
     preset_digest: str | None = None
     controller_preset_digest: str | None = None
@@ -294,9 +301,7 @@ class SweepDefinition:
         if self.controller not in CONTROLLERS:
             raise SweepError(f"unknown controller {self.controller!r}; choose from "
                              f"{', '.join(CONTROLLERS)}")
-        if planned(self.controller):
-            raise SweepError(f"a sweep does not plan {self.controller} yet: run it with "
-                             "furuta simulate, run, lab or robustness")
+        self._check_plan()
         for what, kind in (("--plant", self.plant), ("--controller-plant",
                                                      self.controller_plant)):
             if kind not in PLANTS:
@@ -337,6 +342,29 @@ class SweepDefinition:
         if self.chunk_size is not None and not 1 <= self.chunk_size <= MAX_CHUNK:
             raise SweepError(f"--chunk-size must be in [1, {MAX_CHUNK:,}], got "
                              f"{self.chunk_size}")
+
+    def _check_plan(self) -> None:
+        """``margin`` (given or swept) only with ``traj+lqr``, in (0, 1]; ``traj+lqr`` with no
+        gain, no ``fl_dp`` and its model on eq. (1) (its gains are its plan's)."""
+        swept = {d.name for d in self.dims}
+        if not planned(self.controller):
+            if self.margin is not None or "margin" in swept:
+                raise SweepError(f"margin (--margin) is an option of --controller {TRAJ_LQR}: "
+                                 "give that controller, or leave it out")
+            return
+        if self.margin is not None and not (math.isfinite(self.margin)
+                                            and 0.0 < self.margin <= 1.0):
+            raise SweepError(f"--margin must be in (0, 1] (a share of the voltage limit), got "
+                             f"{self.margin:g}")
+        ignored = [k for k, _ in self.gains] + sorted(
+            n for n in swept if kind_of(n) == "gain" and n not in PLAN_NAMES)
+        ignored += ["fl_dp"] * (self.fl_dp is not None)
+        ignored += ["compensate_damping"] * self.compensate_damping
+        ignored += ["controller_plant"] * (self.controller_plant != "paper")
+        if ignored:
+            raise SweepError(f"{ignored[0]} has no effect on --controller {self.controller} "
+                             "(its gains are its plan's): leave it out; margin is its one "
+                             "option")
 
     # -- derived sizes -------------------------------------------------------------------------
     @property
@@ -383,8 +411,8 @@ class SweepDefinition:
     # -- JSON ----------------------------------------------------------------------------------
     def to_dict(self) -> dict:
         """Plain JSON data, keys in the order of ``sweep.json`` (``fl_dp``,
-        ``controller_preset`` and the digests of preset files only when given, so that the
-        hash of every other sweep is what earlier versions wrote)."""
+        ``controller_preset``, ``margin`` and the digests of preset files only when given, so
+        that the hash of every other sweep is what earlier versions wrote)."""
         d = {"format": self.format, "furuta_version": self.furuta_version,
              "controller": self.controller, "plant": self.plant, "preset": self.preset,
              "sets": [[k, v] for k, v in self.sets], "fidelity": self.fidelity,
@@ -400,6 +428,8 @@ class SweepDefinition:
             d["fl_dp"] = self.fl_dp
         if self.controller_preset is not None:
             d["controller_preset"] = self.controller_preset
+        if self.margin is not None:
+            d["margin"] = self.margin
         for key in ("preset_digest", "controller_preset_digest"):  # preset files only
             if getattr(self, key) is not None:
                 d[key] = getattr(self, key)

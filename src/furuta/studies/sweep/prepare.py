@@ -5,7 +5,8 @@
 with its ``--set`` changes.  A definition with ``controller_preset`` gets :class:`Prepared`
 here instead, whose one difference is :meth:`Prepared.model_for`: the controller's model (its
 feedback linearization and the LQR designed on it) comes from that preset while the plant
-follows the sweep's own preset, ``--set`` and swept parameters.  Every other definition gets
+follows the sweep's own preset, ``--set`` and swept parameters.  A sweep of ``traj+lqr``
+gets :class:`furuta.studies.sweep.planned.Prepared` (its plans).  Every other definition gets
 exactly the object of :func:`furuta.studies.sweep.inputs.prepared`, so its runs are unchanged.
 
 (This lives apart from ``inputs.py`` because an edit of that compiled module recompiles every
@@ -29,6 +30,8 @@ from furuta.studies.sweep.definition import SweepDefinition, SweepError
 from furuta.studies.sweep.inputs import KERNEL_LOCK
 from furuta.studies.sweep.inputs import Prepared as PlantPrepared
 from furuta.studies.sweep.inputs import prepared as plant_prepared
+from furuta.studies.sweep.planned import TRAJ_LQR
+from furuta.studies.sweep.planned import Prepared as PlannedPrepared
 
 
 class Prepared(PlantPrepared):
@@ -60,8 +63,12 @@ def check_preset_files(defn: SweepDefinition) -> None:
 @lru_cache(maxsize=4)
 def prepared(defn: SweepDefinition) -> PlantPrepared:
     """The prepared inputs of a definition (kept for the next chunks of the same sweep), once
-    its preset files are checked against the values it was defined with."""
+    its preset files are checked against the values it was defined with; a sweep of
+    ``traj+lqr`` gets the prepared inputs of :mod:`furuta.studies.sweep.planned` (its plans
+    are made on first use, and kept with them)."""
     check_preset_files(defn)
+    if defn.controller == TRAJ_LQR:
+        return PlannedPrepared(defn)
     return plant_prepared(defn) if defn.controller_preset is None else Prepared(defn)
 
 

@@ -31,6 +31,7 @@ from furuta.studies.sweep.definition import (
     plant_field,
     sensor_value,
 )
+from furuta.studies.sweep.planned import Prepared as PlannedPrepared
 from furuta.studies.sweep.prepare import prepared
 
 
@@ -39,7 +40,7 @@ def make_definition(*, controller: str = "tecs+lqr", plant: str = "paper",
                     rate: float = DEFAULT_RATE, substeps: int = 1,
                     controller_plant: str = "paper", compensate_damping: bool = False,
                     fl_dp: float | None = None, controller_preset: str | None = None,
-                    gains: dict | None = None,
+                    margin: float | None = None, gains: dict | None = None,
                     x0=(0.0, 0.1, 0.0, 0.0), t_final: float = 10.0,
                     grid: Iterable[GridDim] = (), sample: Iterable[SampleDim] = (),
                     samples: int | None = None, seed: int = 0, mc: float | None = None,
@@ -49,7 +50,10 @@ def make_definition(*, controller: str = "tecs+lqr", plant: str = "paper",
     than ``mc_p``, cannot be perturbed too).  Raises :class:`SweepError`.  With
     ``check=False`` only the definition's own consistency is checked, not the values against
     the plant, the controller and the sensors (:func:`check_values`, which costs up to a few
-    hundred controller designs): the command line checks the size of the work in between."""
+    hundred controller designs): the command line checks the size of the work in between.
+    ``margin`` is the voltage margin of ``traj+lqr`` (``--margin``), whose plans are made when
+    the runs need them (:meth:`furuta.studies.sweep.planned.Prepared.plan_all` makes them
+    all at once)."""
     grid, sample = list(grid), list(sample)
     if mc is not None and 0 < mc < 100:
         given = {s.name for s in sample}
@@ -71,7 +75,7 @@ def make_definition(*, controller: str = "tecs+lqr", plant: str = "paper",
         x0=tuple(float(v) for v in x0), t_final=float(t_final), grid=tuple(grid),
         sample=tuple(sample), samples=1 if samples is None else int(samples), seed=int(seed),
         mc=mc, fl_dp=None if fl_dp is None else float(fl_dp),
-        controller_preset=controller_preset,
+        controller_preset=controller_preset, margin=None if margin is None else float(margin),
         chunk_size=None if chunk_size is None else int(chunk_size))
     if check:
         check_values(defn)
@@ -120,6 +124,12 @@ def check_values(defn: SweepDefinition) -> None:
     except (ParameterError, ControllerError, ValueError, ArithmeticError) as exc:
         raise SweepError(str(exc) or type(exc).__name__) from None
     check_voltages(defn, prep.params.v_max)
+    if isinstance(prep, PlannedPrepared):
+        for dim in defn.dims:
+            if dim.name == "margin" and not all(0.0 < v <= 1.0 for v in dim.extremes()):
+                raise SweepError("margin values must be in (0, 1] (a share of the voltage "
+                                 "limit)")
+        prep.plan_settings()  # refuses more than MAX_PLANS
     for dim in defn.dims:
         name, kind = dim.name, kind_of(dim.name)
         values = dim.extremes()
@@ -159,7 +169,7 @@ def check_values(defn: SweepDefinition) -> None:
                     prep.sensor_row({name: v})
                 except SensorError as exc:
                     raise SweepError(f"{name}={v:g}: {exc}") from None
-        elif kind == "gain":
+        elif kind == "gain" and not isinstance(prep, PlannedPrepared):
             rows = []
             for v in values:
                 try:
