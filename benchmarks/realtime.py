@@ -2,9 +2,14 @@
 
     python benchmarks/realtime.py                 # 60 s at 500 Hz, then 60 s at 1 kHz
     python benchmarks/realtime.py --seconds 10 --rates 1000 --spin 2e-4
+    python benchmarks/realtime.py --controller traj+lqr --rates 500 --seconds 30 --rt-priority 50
 
-Each run is ``furuta run --hardware virtual`` (tecs+lqr with the start kick, the realistic
-QUBE-Servo 2, hanging at rest) through the same Session, policy and virtual QUBE as the command.
+Each run is ``furuta run --hardware virtual`` (by default tecs+lqr with the start kick; the
+realistic QUBE-Servo 2, hanging at rest) through the same Session, policy and virtual QUBE as the
+command.  ``--controller`` names another one (repeat it to compare controllers in one run);
+``traj+lqr`` is planned for each rate before its loop starts, as ``furuta run`` plans it (on the
+preset, for the realistic sensor chain, at its default margin; a plan solve of seconds the first
+time, then cached).
 It prints, per rate: the late samples (a sample is late when its voltage went out more than half
 a period after it was due; target <= 0.1 %), the 99th percentile and the largest lateness, the
 99th percentile and the largest compute time per sample (read returned -> voltage written;
@@ -22,6 +27,7 @@ import numpy as np
 
 import furuta
 from furuta import ClosedLoop, build_controller, controller_model, plant_array
+from furuta.constants import TRACKING_MARGIN
 from furuta.hardware import ControllerPolicy, Limits, Session, VirtualQube, WallClock
 from furuta.hardware.loop import START_KICK
 from furuta.hardware.virtual import host_sensors
@@ -38,10 +44,23 @@ def load() -> str:
     return load_average()
 
 
-def one_run(rate: float, seconds: float, spin: float, priority: int = 0) -> dict:
-    params, sensors = apply_fidelity(furuta.Params(), "realistic")
+def controller(name: str, rate: float, sensors):
+    """The controller of ``furuta run --hardware virtual --controller NAME`` at ``rate``: the
+    start kick for a swing-up law, ``traj+lqr`` planned (as ``furuta.cli.tracking``)."""
+    if name == "traj+lqr":
+        from furuta.studies.optimal.tracking import traj_lqr_controller  # CasADi: only here
+
+        return traj_lqr_controller(furuta.Params(), rate=rate, sensors=sensors,
+                                   margin=TRACKING_MARGIN)
     pm = controller_model(plant_array(furuta.Params()))
-    ctrl = build_controller("tecs+lqr", pm, kick_voltage=START_KICK[0], kick_time=START_KICK[1])
+    kick = {} if name in ("lqr", "none") else {"kick_voltage": START_KICK[0],
+                                                 "kick_time": START_KICK[1]}
+    return build_controller(name, pm, **kick)
+
+
+def one_run(rate: float, seconds: float, spin: float, priority: int = 0, ctrl=None) -> dict:
+    params, sensors = apply_fidelity(furuta.Params(), "realistic")
+    ctrl = controller("tecs+lqr", rate, sensors) if ctrl is None else ctrl
     n = int(round(seconds * rate))
     cl = ClosedLoop(ctrl, params=params, sensors=host_sensors(sensors), rate=rate, n_samples=n)
     q = VirtualQube(params, sensors=sensors, clock=WallClock(spin=spin))
@@ -71,27 +90,39 @@ def main() -> None:
                     "(default 0: sleep only, as furuta run)")
     ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
                     help="SCHED_FIFO priority and locked memory, as furuta run --rt-priority")
+    ap.add_argument("--controller", action="append", metavar="NAME",
+                    help="the controller (repeatable: each in turn; default tecs+lqr)")
     ap.add_argument("--compare", action="store_true",
                     help="each rate twice, at normal scheduling and at --rt-priority (default 50)")
     args = ap.parse_args()
+    names = args.controller or ["tecs+lqr"]
     if args.compare and not args.rt_priority:
         args.rt_priority = 50
     print(f"machine: {machine()}")
     print(f"wall clock: sleep, then spin the last {args.spin * 1e3:g} ms; {args.seconds:g} s "
-          "virtual runs (tecs+lqr, realistic qube-servo-2)")
-    one_run(args.rates[0], 0.2, args.spin)  # load the compiled code first
+          f"virtual runs ({', '.join(names)}, realistic qube-servo-2)")
+    _, sensors = apply_fidelity(furuta.Params(), "realistic")
+    ctrls = {(name, rate): controller(name, rate, sensors) for name in names
+             for rate in args.rates}  # every plan made before any loop
+    for name in names:  # load the compiled code first
+        one_run(args.rates[0], 0.2, args.spin, ctrl=ctrls[name, args.rates[0]])
     priorities = (0, args.rt_priority) if args.compare else (args.rt_priority,)
     for rate in args.rates:
-        for prio in priorities:
-            before = load()
-            r = one_run(rate, args.seconds, args.spin, prio)
-            print(f"{rate:6g} Hz, {r['scheduling']}: {r['samples']} samples ({r['stop']}); "
-                  f"late {r['late']} ({r['late_pct']:.3f} %, target <= 0.1 %), "
-                  f"{r['over_1_period']} over a whole period; lateness p99 "
-                  f"{r['p99_late_ms']:.3f} ms, max {r['max_late_ms']:.2f} ms; compute median "
-                  f"{r['median_compute_ms']:.3f} ms, p99 {r['p99_compute_ms']:.3f} ms (target "
-                  f"<= 0.2 ms), max {r['max_compute_ms']:.2f} ms; CPU {r['cpu_pct']:.0f} % of "
-                  f"a core; load average {before} -> {load()}")
+        for name in names:
+            for prio in priorities:
+                before = load()
+                r = one_run(rate, args.seconds, args.spin, prio, ctrl=ctrls[name, rate])
+                report(name, rate, r, before)
+
+
+def report(name: str, rate: float, r: dict, before: str) -> None:
+    print(f"{name:>15} {rate:6g} Hz, {r['scheduling']}: {r['samples']} samples ({r['stop']}); "
+          f"late {r['late']} ({r['late_pct']:.3f} %, target <= 0.1 %), "
+          f"{r['over_1_period']} over a whole period; lateness p99 "
+          f"{r['p99_late_ms']:.3f} ms, max {r['max_late_ms']:.2f} ms; compute median "
+          f"{r['median_compute_ms']:.3f} ms, p99 {r['p99_compute_ms']:.3f} ms (target "
+          f"<= 0.2 ms), max {r['max_compute_ms']:.2f} ms; CPU {r['cpu_pct']:.0f} % of "
+          f"a core; caught at {r['caught_at']}; load average {before} -> {load()}")
 
 
 if __name__ == "__main__":

@@ -245,16 +245,16 @@ def test_a_folder_of_the_original_code_resumes(tmp_path):
         assert json.loads((old / "summary.json").read_text())["hash"] == "a958b779e949270e"
 
 
-def test_a_sweep_refuses_a_planned_controller():
-    with pytest.raises(SweepError, match=r"does not plan traj\+lqr"):
-        make_definition(controller="traj+lqr", t_final=1.0)
+def test_a_sweep_of_a_planned_controller_refuses_its_gains():
+    with pytest.raises(SweepError, match=r"kappa has no effect on --controller traj\+lqr"):
+        make_definition(controller="traj+lqr", gains={"kappa": -2.0}, t_final=1.0, check=False)
 
 def test_controllers_are_the_registry_controllers():
     """One registry build per model and LQR weight, the other gains replaced: every packed
     row is the registry's own ``build_controller(...).pack()``."""
     base = {"kappa": -2.0, "arm_limit": 0.0, "lqr_q": (2.0, 1.0, 0.5, 0.5)}
     for name in CONTROLLERS:
-        if planned(name):  # refused by a sweep (test_a_sweep_refuses_a_planned_controller)
+        if planned(name):  # its plans: tests/test_sweep_tracking.py
             continue
         d = make_definition(controller=name, gains=base, t_final=1.0)
         prep = prepared(d)

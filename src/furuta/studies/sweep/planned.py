@@ -73,6 +73,7 @@ class Prepared(PlantPrepared):
         self._row: np.ndarray | None = None
         self._plans: dict[tuple, object] = {}
         self._keys: dict[tuple, tuple] = {}
+        self._tables: dict[tuple, np.ndarray] = {}
         super().__init__(defn)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -177,6 +178,9 @@ class Prepared(PlantPrepared):
         out = []
         for i in range(stop - first):
             values = {k: float(v[i]) for k, v in cols.items()}
-            rate = self.settings(values)[0]
-            out.append(self.plan(values).table(rate))
+            k = self.key(values)
+            table = self._tables.get(k)
+            if table is None:  # one array per plan, shared by its runs
+                table = self._tables[k] = self.plan(values).table(k[0])
+            out.append(table)
         return out

@@ -190,8 +190,10 @@ def search_space(controller: str, params: list[str] | tuple[str, ...] = (), *,
         raise TuneError(f"unknown controller {controller!r}; choose from "
                         f"{', '.join(CONTROLLERS)}")
     if planned(controller):
-        raise TuneError(f"{controller} has no gains to tune (its gains are its plan's): tune "
-                        "another controller")
+        raise TuneError(f"{controller} has no gains to tune: its gains come from its plan, "
+                        "and its one option, --margin, is a plan solve of seconds per value; "
+                        f"compare margins with furuta sweep --controller {controller} --param "
+                        "margin=0.7:0.95:6 --mc 10 --samples 40, or tune another controller")
     keys = tunable_keys(controller)
     if not params:
         dims = []
