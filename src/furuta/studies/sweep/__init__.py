@@ -30,6 +30,8 @@ The modules, in the order of their dependencies:
   :class:`SampleDim`, the frozen :class:`SweepDefinition` (JSON, hash);
 * :mod:`~furuta.studies.sweep.inputs`: the inputs of each run, the controllers (from the
   registry);
+* :mod:`~furuta.studies.sweep.planned`: the plans of ``traj+lqr``, one per distinct rate,
+  margin and sensor chain of the runs;
 * :mod:`~furuta.studies.sweep.prepare`: the controller designed on ``--controller-preset``,
   :func:`compute_chunk`;
 * :mod:`~furuta.studies.sweep.validate`: :func:`make_definition`, the checks of every value;
