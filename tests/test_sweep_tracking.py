@@ -78,6 +78,16 @@ def test_a_swept_margin_is_a_plan_per_value(plans):
     assert caught[0] > caught[2] and caught[1] > caught[3]
 
 
+def test_the_sensor_chain_counts_only_what_the_observer_reads(plans):
+    """The observer reads the velocity filter (on: the angles only), the encoder and the angle
+    noise; the command delay and the filter's cut-off change the run, not the plan."""
+    defn = make_definition(controller="traj+lqr", t_final=1.0, check=False,
+                           grid=[parse_grid("filter=0:1:2"), parse_grid("delay=0:2:3"),
+                                 parse_grid("wc_alpha=50:100:2")])
+    assert [v["filter"] for v in prepared(defn).plan_settings()] == [0.0, 1.0]
+    assert plans == []  # counted without planning
+
+
 def test_too_many_plans_are_refused_in_one_line(tmp_path, plans, capsys):
     n = MAX_PLANS + 1
     assert check(["sweep", "--controller", "traj+lqr", "--param", f"rate=500:1000:{n}",

@@ -70,20 +70,36 @@ class Prepared(PlantPrepared):
     the plans of their rate, margin and sensor chain (:meth:`plan`), made on first use."""
 
     def __init__(self, defn: SweepDefinition):
-        self._row: np.ndarray | None = None
+        # shared with shallow copies (furuta.studies.sweep.table reads the inputs of a copy):
+        # the plans, their tables, the keys of the runs' values and the packed row
         self._plans: dict[tuple, object] = {}
-        self._keys: dict[tuple, tuple] = {}
         self._tables: dict[tuple, np.ndarray] = {}
+        self._keys: dict[tuple, tuple] = {}
+        self._row: dict[str, np.ndarray] = {}
         super().__init__(defn)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             self.model = (self.nominal if defn.controller_preset is None
                           else get_preset(defn.controller_preset))
-        self.base_ctrl = None  # the packed row is taken from the first plan (arrays)
+
+    @property
+    def base_ctrl(self) -> np.ndarray:
+        """The packed controller: one row for every run (the plan is in the table), taken from
+        the first plan made (the first run's if none is made yet)."""
+        if "row" not in self._row:
+            cols = self._plan_columns(0, 1)
+            self.plan({k: float(v[0]) for k, v in cols.items()})
+        return self._row["row"]
+
+    @base_ctrl.setter
+    def base_ctrl(self, _value) -> None:
+        pass  # the base class's __init__ packs a controller: this one's comes from its plans
 
     def controller_row(self, changes: dict) -> np.ndarray:
-        """The packed controller: one row for every run (its plan is in the table)."""
-        return np.zeros(0) if self._row is None else self._row  # before the first plan: none
+        """:attr:`base_ctrl`, whatever the swept values (a swept margin is in the table)."""
+        if not hasattr(self, "model"):  # the base class's __init__: no plan can be made yet
+            return np.zeros(0)
+        return self.base_ctrl
 
     # -- plans -------------------------------------------------------------------------------
     def settings(self, values: dict) -> tuple[float, float, Sensors]:
@@ -142,8 +158,7 @@ class Prepared(PlantPrepared):
             rate, margin, sensors = self.settings(values)
             ctrl = traj_lqr_controller(self.model, rate=rate, sensors=sensors, margin=margin)
             self._plans[k] = ctrl
-            if self._row is None:
-                self._row = ctrl.pack()
+            self._row.setdefault("row", ctrl.pack())
         return ctrl
 
     def plan_all(self, report: Callable[[int, int, dict], None] | None = None) -> int:
@@ -164,13 +179,6 @@ class Prepared(PlantPrepared):
     # -- inputs of a range of runs ---------------------------------------------------------------
     def _plan_columns(self, first: int, stop: int) -> dict[str, np.ndarray]:
         return {k: v for k, v in self.inputs(first, stop).items() if k in PLAN_DIMS}
-
-    def arrays(self, first: int, stop: int):
-        if self._row is None:
-            cols = self._plan_columns(first, first + 1)
-            self.plan({k: float(v[0]) for k, v in cols.items()})
-        self.base_ctrl = self._row
-        return super().arrays(first, stop)
 
     def tables(self, first: int, stop: int) -> list[np.ndarray]:
         """The table of each of runs ``first .. stop-1``: its plan's."""
