@@ -127,3 +127,10 @@ def test_bad_options_are_one_line(argv, words, tmp_path, plans, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and all(w in err[0] for w in words), err
     assert plans == []
+
+
+def test_tune_refuses_traj_lqr_and_names_the_sweep_to_run(tmp_path, capsys):
+    assert check(["tune", "--controller", "traj+lqr", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no gains to tune" in err[0] and "--margin" in err[0], err
+    assert "furuta sweep --controller traj+lqr --param margin=" in err[0]
