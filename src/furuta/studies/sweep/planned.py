@@ -136,17 +136,23 @@ class Prepared(PlantPrepared):
             values = {name: float(v) for (name, _), v in zip(grid, point, strict=False)}
             values.update({s: float(reps[s][point[-1]]) for s in sampled})
             out.setdefault(self.key(values), values)
-            if len(out) > MAX_PLANS:
-                break
         if len(out) > MAX_PLANS:
-            self._too_many(f"more than {MAX_PLANS}" if bound > len(out) else str(len(out)))
+            self._too_many(str(len(out)))
         return list(out.values())
 
     def _too_many(self, count: str) -> None:
-        swept = ", ".join(f"{d.name}" for d in _plan_dims(self.defn))
-        raise SweepError(f"this sweep of {TRAJ_LQR} needs {count} plans (one per distinct "
-                         f"{swept} of its runs, a plan solve of seconds each); a sweep makes "
-                         f"at most {MAX_PLANS}: give fewer values of {swept}")
+        dims = _plan_dims(self.defn)
+        names = [d.name for d in dims]
+        swept = " and ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else names)
+        grid = [d.name for d in dims if isinstance(d, GridDim)]
+        fix = [f"give fewer values of {', '.join(grid)}"] if grid else []
+        if len(grid) < len(dims):
+            fix.append("fewer --samples (each sample draws its own "
+                       f"{', '.join(d.name for d in dims if d.name not in grid)})")
+        raise SweepError(f"this sweep of {TRAJ_LQR} needs {count} plans (one for each "
+                         f"distinct {swept} among its runs, a plan solve of seconds each); a "
+                         "sweep makes "
+                         f"at most {MAX_PLANS}: {', or '.join(fix)}")
 
     def plan(self, values: dict):
         """The controller planned for a run whose swept values are ``values`` (made once)."""

@@ -124,12 +124,6 @@ def check_values(defn: SweepDefinition) -> None:
     except (ParameterError, ControllerError, ValueError, ArithmeticError) as exc:
         raise SweepError(str(exc) or type(exc).__name__) from None
     check_voltages(defn, prep.params.v_max)
-    if isinstance(prep, PlannedPrepared):
-        for dim in defn.dims:
-            if dim.name == "margin" and not all(0.0 < v <= 1.0 for v in dim.extremes()):
-                raise SweepError("margin values must be in (0, 1] (a share of the voltage "
-                                 "limit)")
-        prep.plan_settings()  # refuses more than MAX_PLANS
     for dim in defn.dims:
         name, kind = dim.name, kind_of(dim.name)
         values = dim.extremes()
@@ -169,7 +163,11 @@ def check_values(defn: SweepDefinition) -> None:
                     prep.sensor_row({name: v})
                 except SensorError as exc:
                     raise SweepError(f"{name}={v:g}: {exc}") from None
-        elif kind == "gain" and not isinstance(prep, PlannedPrepared):
+        elif kind == "gain" and isinstance(prep, PlannedPrepared):  # margin, the plan's
+            if not all(0.0 < v <= 1.0 for v in values):
+                raise SweepError("margin values must be in (0, 1] (a share of the voltage "
+                                 "limit)")
+        elif kind == "gain":
             rows = []
             for v in values:
                 try:
@@ -179,3 +177,5 @@ def check_values(defn: SweepDefinition) -> None:
             if len(rows) > 1 and all(np.array_equal(rows[0], r) for r in rows[1:]):
                 raise SweepError(f"{name} has no effect on controller {defn.controller}: "
                                  "sweep a gain it uses")
+    if isinstance(prep, PlannedPrepared):  # every value is fine: count the plans it needs
+        prep.plan_settings()
