@@ -5,9 +5,9 @@ among the sweep's runs, each run given the table of its plan.
 A plan depends on the controller's model (the sweep's preset with its ``--set`` changes, or
 ``--controller-preset``; swept plant parameters change the plant only), the run's rate, the
 margin (``--margin``, or a swept ``margin``) and what the observer reads of the sensor chain
-(:func:`plan_sensors`).  :func:`plan_settings` lists the distinct plans without making any, so
-that their number is checked first (at most :data:`MAX_PLANS`); :class:`Prepared` makes each
-plan once (a plan solve of a few seconds, then loaded from the design cache of
+(:func:`plan_sensors`).  :meth:`Prepared.plan_settings` lists the distinct plans without
+making any, so that their number is checked first (at most :data:`MAX_PLANS`); :class:`Prepared`
+makes each plan once (a plan solve of a few seconds, then loaded from the design cache of
 ``furuta.studies.optimal.tracking``) and hands every run its table.  The packed controller row
 holds no plan, so it is the same for every run.
 """
@@ -151,8 +151,7 @@ class Prepared(PlantPrepared):
                        f"{', '.join(d.name for d in dims if d.name not in grid)})")
         raise SweepError(f"this sweep of {TRAJ_LQR} needs {count} plans (one for each "
                          f"distinct {swept} among its runs, a plan solve of seconds each); a "
-                         "sweep makes "
-                         f"at most {MAX_PLANS}: {', or '.join(fix)}")
+                         f"sweep makes at most {MAX_PLANS}: {', or '.join(fix)}")
 
     def plan(self, values: dict):
         """The controller planned for a run whose swept values are ``values`` (made once)."""
@@ -167,9 +166,9 @@ class Prepared(PlantPrepared):
             self._row.setdefault("row", ctrl.pack())
         return ctrl
 
-    def plan_all(self, report: Callable[[int, int, dict], None] | None = None) -> int:
-        """Make every plan of the sweep (``report(i, n, values)`` before plan ``i`` of ``n``);
-        returns their number."""
+    def plan_all(self, report: Callable[[int, int, tuple], None] | None = None) -> int:
+        """Make every plan of the sweep, calling ``report(i, n, (rate, margin, sensors))``
+        before plan ``i`` of ``n``; returns their number."""
         todo = self.plan_settings()
         for i, values in enumerate(todo):
             if report is not None:
