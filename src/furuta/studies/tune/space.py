@@ -190,8 +190,10 @@ def check_tunable(controller: str) -> None:
         raise TuneError(f"{controller} is a Python controller, and tuning runs in the compiled "
                         "batch engine, which cannot call Python: tune a compiled law")
     if planned(controller):
-        raise TuneError(f"{controller} has no gains to tune (its gains are its plan's): tune "
-                        "another controller")
+        raise TuneError(f"{controller} has no gains to tune: its gains come from its plan, "
+                        "and its one option, --margin, is a plan solve of seconds per value; "
+                        f"compare margins with furuta sweep --controller {controller} --param "
+                        "margin=0.7:0.95:6 --mc 10 --samples 40, or tune another controller")
 
 
 def search_space(controller: str, params: list[str] | tuple[str, ...] = (), *,
