@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from furuta.envs.config import EnvConfig, EnvOptionError, check_states, make_config
-from furuta.envs.kernel import IO_ACT, IO_MODE, IO_REW, IO_TERM, IO_TRUNC, STEP, env_lanes
+from furuta.envs.kernel import IO_ACT, IO_MODE, IO_REW, IO_T, IO_TERM, IO_TRUNC, STEP, env_lanes
 from furuta.envs.lanes import Lanes
 from furuta.envs.render import Window, frame
 from furuta.plant.params import Params
@@ -229,6 +229,11 @@ class FurutaEnv(gym.Env):
     def measurement(self) -> np.ndarray:
         """What the sensors measured at the last sample (the observation before cos/sin)."""
         return self._lanes.measurement(0)
+
+    @property
+    def time(self) -> float:
+        """The time of the last sample [s] (0 at the reset; jittered when the sensors are)."""
+        return float(self._col[IO_T])
 
     @property
     def params(self) -> Params:
