@@ -11,6 +11,9 @@ import contextlib
 import io
 import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -104,8 +107,8 @@ def test_the_supervisors_stop_latches_and_the_controller_is_no_longer_called():
     assert r.metrics["status"] == "arm_limit" and stop is not None
     k = int(np.argmax(r.mode == MODE_STOPPED))
     assert np.all(r.voltage[k:] == 0.0) and np.all(r.mode[k:] == MODE_STOPPED)
-    # called up to the sample that latches the stop (measured before the supervisor decides)
-    assert len(calls) == k + 1 and calls[-1] == r.t[k] == stop
+    # called up to the sample before the one that latches the stop, never from it on
+    assert len(calls) == k and calls[-1] == r.t[k - 1] and r.t[k] == stop
 
 
 def test_near_upright_the_lqr_takes_over_from_the_python_controller():
@@ -209,8 +212,46 @@ def test_a_python_controller_that_raises_on_a_qube_leaves_it_safe(qh):
     cl = furuta.ClosedLoop(python_supervisor(boom), params=params, sensors=host_sensors(sensors),
                            rate=RATE, n_samples=n)
     out, q, card = hil_run(qh, ControllerPolicy(cl), n)
-    assert isinstance(out, ZeroDivisionError)
+    assert out.stop_reason == "error" and "ZeroDivisionError: boom" in out.stop_detail
+    assert "the Python controller boom failed at t = 0.05" in out.stop_detail
     assert left_safe(card) and stop_tail(card) == STOP_ORDER and q.stops == 1
+    assert out.cols["voltage"][-1] == 1.0  # the last voltage it gave; the stop wrote 0 V after
+
+
+def test_it_is_called_only_where_the_supervisor_uses_its_voltage():
+    """Not while the loop warms up, not during the kick, not in balance (release 0) and not
+    at the sample that latches the stop: its own state sees only the samples it acts at."""
+    calls = []
+
+    def law(t, y):
+        calls.append(t)
+        return 0.5
+
+    sup = Supervisor(swing=PythonLaw(controller=law), balance=furuta.LQR.design(PM), model=PM,
+                     kick_voltage=1.0, kick_time=0.01)
+    loop = furuta.ClosedLoop(sup, params=PARAMS, rate=500.0)
+    loop.warm_up()
+    assert calls == [] and loop.k == 0
+    for k in range(10):  # the kick lasts 5 samples, then the law acts
+        loop.step(k * 0.002, (0.0, 0.3, 0.0, 0.0))
+    assert calls == pytest.approx([k * 0.002 for k in range(5, 10)])
+    loop.step(0.02, (0.0, math.pi - 0.01, 0.0, 0.0))  # caught: the LQR's sample
+    loop.step(0.022, (0.0, math.pi - 0.5, 0.0, 0.0))  # still balance: release is 0
+    assert len(calls) == 5 and loop.mode == "balance"
+
+
+def test_a_plugin_cannot_take_a_name_or_pass_a_law_for_a_controller(tmp_path):
+    (tmp_path / "clash.py").write_text(
+        "class Tecs:\n    name = 'tecs'\n    def step(self, t, y):\n        return 0.0\n"
+        "from furuta.control.law import SwingLaw\n"
+        "class Broken(SwingLaw):\n    name = 'broken'\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    for spec, words in (("clash:Tecs", "is named 'tecs', which is taken"),
+                        ("clash:Broken", "is neither a swing-up law")):
+        env["FURUTA_CONTROLLER_PLUGINS"] = spec
+        r = subprocess.run([sys.executable, "-c", "import furuta.control.registry"], env=env,
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode != 0 and words in r.stderr, r.stderr
 
 
 def test_the_lab_runs_it_as_the_command_line_does(tmp_path):

@@ -9,6 +9,8 @@ import pytest
 from furuta.control.external import Held, hold_samples
 from furuta.control.gains import ControllerError
 from furuta.control.supervisor import C_CATCH, CSTATE0, control_step
+from furuta.plant.params import get_preset
+from furuta.plant.uncertainty.v1 import NOMINAL_PRESET
 from furuta.sim.metrics import (
     M_CAUGHT,
     M_LAST_BAD,
@@ -21,7 +23,12 @@ from furuta.sim.metrics import (
     STATUS_ARM_LIMIT,
 )
 from furuta.studies.robustness import sample_uncertainty, study_controllers, summarize
-from furuta.studies.robustness.policy import policy_study, run_policy, study_sensors
+from furuta.studies.robustness.policy import (
+    policy_study,
+    run_policy,
+    study_sensors,
+    supervised,
+)
 from furuta.studies.robustness.study import run_controller
 
 
@@ -108,13 +115,21 @@ def test_the_supervisors_safety_stop_latches_and_counts_as_arm_limit():
     assert 0 < len(calls) < 3.0 * 500  # called until the stop only (500 Hz or 1 kHz loop)
 
 
-def test_with_lqr_the_supervisor_hands_over_and_balances():
-    # a swing-up that does nothing but a pendulum that starts near upright: the LQR catches
-    # and holds it, and the row counts the catch like the batch rows do
-    rows, met = policy_study(lambda t, y: 0.0, "zero", n_samples=2, seed=0, plants=("paper",),
-                             t_final=4.0, progress=False, lqr=True)
-    assert rows[0]["controller"] == "python+lqr"
-    assert np.all(np.isfinite(met["paper"][:, M_CAUGHT])) is not None
+def test_with_lqr_the_supervisor_hands_over_as_for_a_compiled_law():
+    # a swing-up written in Python that is a compiled law's copy, with the LQR after the catch:
+    # the same runs as the batch row of that law + LQR, hand-over and balance included
+    samples = sample_uncertainty(3, seed=2)
+    sensors = study_sensors()
+    nominal = get_preset(NOMINAL_PRESET)
+    sc = next(s for s in study_controllers() if s.label == "TECS energy")
+    ref = run_controller(sc.pack(nominal), samples, samples.plants("paper"), sensors,
+                         t_final=6.0)
+    copy = SupervisorPolicy(sc.pack(nominal))
+    got = run_policy(supervised(copy, nominal, lqr=True), samples, "paper", sensors,
+                     t_final=6.0)
+    for col in (M_CAUGHT, M_LAST_BAD, M_STATUS, M_MAX_TH):
+        np.testing.assert_array_equal(got[:, col], ref[:, col])
+    assert summarize(ref)["successes"] == 3
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -117,8 +117,12 @@ def controller_plugins(python: bool = False) -> tuple[type, ...]:
                               ) from None
         compiled = (getattr(cls, "compiled_voltage", None) is not None
                     or getattr(cls, "compiled_step", None) is not None)
-        stepped = callable(getattr(cls, "step", None)) or callable(cls)
-        if not getattr(cls, "name", "") or not (compiled or stepped):
+        law = hasattr(cls, "compiled_voltage")  # a SwingLaw, compiled or not
+        if isinstance(cls, type):  # a class: its instances step, or are called
+            stepped = callable(getattr(cls, "step", None)) or "__call__" in vars(cls)
+        else:
+            stepped = callable(cls)
+        if not getattr(cls, "name", "") or not (compiled or (stepped and not law)):
             raise ImportError(f"furuta: controller plugin {spec!r} is neither a swing-up law "
                               "(a SwingLaw with a name and a compiled voltage) nor a Python "
                               "controller (a name and a step(t, y) method or a call)")

@@ -32,8 +32,9 @@ from furuta.cli.options import (
     add_gains_option,
     add_preset_file_option,
 )
+from furuta.control.gains import ControllerError
 from furuta.control.gainset import GainSetError, load_gain_set
-from furuta.control.registry import CONTROLLERS
+from furuta.control.registry import CONTROLLERS, is_python
 from furuta.plant.params import get_preset
 from furuta.plant.uncertainty.v1 import RATES, RK4_STEP, T_FINAL
 from furuta.studies.robustness import (
@@ -99,6 +100,13 @@ def _steps(rate: float) -> int:
     return samples_of(T_FINAL, rate) * substeps
 
 
+class RunFailed(CLIError):
+    """A controller failed during the study (a Python controller's exception or non-finite
+    voltage): one line, exit code 1, nothing written."""
+
+    exit_code = 1
+
+
 def validate_robustness(args) -> SimpleNamespace:
     plants = tuple(args.plants)
     for kind in plants:
@@ -116,6 +124,10 @@ def validate_robustness(args) -> SimpleNamespace:
     steps = runs * per_run
     detail = f"{fmt_count(args.samples)} samples x {n_ctrl} controllers x {len(plants)} plants"
     if args.ofat:
+        python = [sc.label for sc in controllers if is_python(sc.name)]
+        if python:
+            raise CLIError(f"--ofat runs the compiled batch engine, which cannot call the Python "
+                           f"controller {python[0]}: leave out --ofat or that row")
         factors = ofat_factors()
         steps += sum(n_ctrl * OFAT_ANGLES * _steps(f.rate) for f in factors)
         runs += len(factors) * n_ctrl * OFAT_ANGLES
@@ -217,9 +229,12 @@ def cmd_robustness(args, plan: SimpleNamespace) -> int:
     plants = plan.plants
     # everything is computed before anything is written (no partial output on failure)
     nominal = get_preset(args.preset) if getattr(args, "preset", None) else None
-    study = run_study(args.samples, args.seed, plants, progress=not args.json, nominal=nominal,
-                      controllers=plan.controllers, design=plan.design,
-                      uncertainty=args.uncertainty, bound=args.bound)
+    try:
+        study = run_study(args.samples, args.seed, plants, progress=not args.json,
+                          nominal=nominal, controllers=plan.controllers, design=plan.design,
+                          uncertainty=args.uncertainty, bound=args.bound)
+    except ControllerError as exc:  # a Python controller failed during its row
+        raise RunFailed(str(exc)) from None
     if args.ofat:
         study.ofat = run_ofat(plant=plants[0], progress=not args.json,
                               nominal=uncertainty_set(args.uncertainty, nominal)[1],

@@ -43,6 +43,7 @@ from furuta.cli.common import seed_number as _seed
 from furuta.cli.options import add_controller_options, add_plant_options
 from furuta.cli.tracking import TRAJ_LQR, check_tracking_options, plan_tracking
 from furuta.constants import DEFAULT_CONTROLLER, TRACKING_MARGIN
+from furuta.control.registry import is_python
 from furuta.sim.result import SimulationError
 from furuta.sim.single import simulate
 from furuta.viz.animation import AnimationError, animate, check_animation_path
@@ -108,7 +109,9 @@ def validate_simulate(args) -> SimpleNamespace:
     if args.engine == "scipy" and given(args, "substeps"):
         raise CLIError("--substeps has no effect with --engine scipy (solve_ivp chooses its own "
                        "steps)")
-    steps, detail = run_steps(n, args.substeps, args.engine)
+    # a Python controller runs in the stepped loop whatever --engine says: priced at its speed
+    engine = "python" if is_python(args.controller) and args.engine == "compiled" else args.engine
+    steps, detail = run_steps(n, args.substeps, engine)
     check_work(steps, args.yes, limit=SINGLE_RUN_LIMIT, speed=SINGLE_RUN_SPEED, detail=detail)
     check_memory((n + 1) * SAMPLE_BYTES, f"the trajectory of {fmt_count(n + 1)} samples",
                  "lower --rate or --t-final")

@@ -16,7 +16,7 @@ TRAJ_LQR = "traj+lqr"
 _NOT_TRACKING = (("arm_limit", "--arm-limit"), ("no_arm_limit", "--no-arm-limit"),
                  ("kick", "--kick"), ("lqr_q", "--lqr-q"), ("fl_dp", "--fl-dp"),
                  ("compensate_damping", "--compensate-damping"), ("gains", "--gains"),
-                 ("controller_plant", "--controller-plant"))
+                 ("controller_plant", "--controller-plant"), ("policy", "--policy"))
 
 
 class PlanFailed(CLIError):

@@ -10,16 +10,22 @@ metrics, in every engine that steps a loop from Python (``furuta.simulate`` with
 the robustness study's rows of Python controllers).
 
 How it runs: the compiled law of :class:`PythonLaw` reads its voltage from a one-slot input
-(its "table"); at each sample the runner measures (:func:`furuta.sim.loop.sample_measure`),
-calls the Python controller on that measurement (:class:`Held`), writes the voltage into the
-input, and lets the supervisor finish the sample (:func:`furuta.sim.loop.sample_act`), which
-are the two halves of the per-sample function every compiled engine runs.  The compiled batch
-engine cannot call Python and refuses such a controller.
+(its "table"); at each sample the runner measures (:func:`furuta.sim.sensors.sense`), calls the
+Python controller on that measurement (:class:`Held`) when the supervisor will use its voltage
+(:func:`furuta.control.supervisor.law_decides`), writes the voltage into the input, and lets
+the supervisor finish the sample (:func:`furuta.sim.loop.sample_act`): the two halves of the
+per-sample function every compiled engine runs.  The compiled batch engine cannot call Python
+and refuses such a controller.  An exception inside the controller, or a voltage that is not
+finite, is a :class:`~furuta.control.gains.ControllerError` naming the controller and the
+sample time: on hardware the run ends in the one safe stop with the stop reason ``error``.
 
 Rates: a controller with a ``rate`` attribute [Hz] is called at that rate inside a faster loop
-(the loop's rate must be a whole multiple of it), at the first sample and every
-``loop_rate / rate``-th after it, and its voltage is held in between; without one it is called
-at every sample.  It is not called any more once the safety stop has latched.
+(the loop's rate must be a whole multiple of it): at its first call and every
+``loop_rate / rate``-th sample after it, its voltage held in between; without one it is called
+at every sample.  It is not called where the supervisor does not use its voltage: during the
+start-up kick, in balance (unless ``release`` can hand back to it), at the sample that latches
+the safety stop and after it.  A controller that keeps a state should have ``reset()``: every
+run (every sample of a robustness row) calls it first.
 
 The registry (:func:`python_controllers`) names the package's own Python controllers and those
 of other packages, added through the same plugin route as compiled laws
@@ -87,7 +93,7 @@ class PythonLaw(SwingLaw):
     #: not a name of the command line: Python controllers are named by :func:`python_controllers`
     external: ClassVar[bool] = True
 
-    controller: object = field(default=None, compare=False, repr=False)
+    controller: object = field(default=None, repr=False)  # compared by identity
 
     def check(self) -> None:
         """Refuse a controller that can be neither stepped nor called (a ControllerError)."""
@@ -115,8 +121,9 @@ class PythonLaw(SwingLaw):
 @PythonLaw.compiled_with_state
 @njit(**JIT_INLINE_NORC)
 def python_voltage(t, y, g, pm, z, tab):
-    """The voltage the runner wrote into the input slot before this sample."""
-    return tab[0], z
+    """The voltage the runner wrote into the input slot before this sample (0 V for an engine
+    that gives no input: the compiled loops, which refuse or hand over such a controller)."""
+    return (tab[0] if tab.shape[0] > 0 else 0.0), z
 
 
 def hold_samples(loop_rate: float, control_rate: float | None) -> int:
@@ -176,6 +183,8 @@ class Held:
         step = getattr(controller, "step", None)
         self._step = step if callable(step) else controller
         self._reset = getattr(controller, "reset", None)
+        self.name = str(getattr(controller, "name", "") or getattr(controller, "__name__", "")
+                        or type(controller).__name__)
         self.k = 0
         self.v = 0.0
 
@@ -189,9 +198,14 @@ class Held:
     def __call__(self, t: float, y: np.ndarray) -> float:
         """The voltage [V] the controller asks for at sample time ``t`` from measurement ``y``."""
         if self.k % self.every == 0:
-            v = float(self._step(t, y))
+            try:
+                v = float(self._step(t, y))
+            except Exception as exc:  # the runner stops on it: one line naming what failed
+                raise ControllerError(f"the Python controller {self.name} failed at t = "
+                                      f"{t:.4f} s: {type(exc).__name__}: {exc}") from exc
             if not math.isfinite(v):
-                raise ControllerError(f"the Python controller returned {v} V at t = {t:.4f} s")
+                raise ControllerError(f"the Python controller {self.name} returned {v} V at "
+                                      f"t = {t:.4f} s")
             self.v = v
         self.k += 1
         return self.v
@@ -204,15 +218,22 @@ def python_law_of(controller) -> PythonLaw | None:
 
 
 def _registry() -> dict[str, object]:
+    from furuta.control.laws import SWING_LAWS  # laws imports this module: read when asked
+
+    taken = {law.name for law in SWING_LAWS if law.name} | {"lqr"}
     out: dict[str, object] = dict(BUILTIN)
     for obj in controller_plugins(python=True):
-        out[str(obj.name)] = obj
+        name = str(obj.name)
+        if name in taken or name in out or "+" in name or not name.strip():
+            raise ImportError(f"furuta: the Python controller plugin {obj!r} is named {name!r}, "
+                              "which is taken or not a name (no '+'): give it a name of its own")
+        out[name] = obj
     return out
 
 
 def python_controllers() -> tuple[str, ...]:
     """The names of the registered Python controllers (the package's and the plugins')."""
-    return tuple(_REGISTRY)
+    return tuple(_registered())
 
 
 def make_python_controller(name: str, options: dict | None = None):
@@ -224,10 +245,11 @@ def make_python_controller(name: str, options: dict | None = None):
     ControllerError
         For an unknown name, or options the controller does not take.
     """
-    if name not in _REGISTRY:
+    registry = _registered()
+    if name not in registry:
         raise ControllerError(f"unknown Python controller {name!r}; choose from "
-                              f"{', '.join(_REGISTRY)}")
-    obj = _REGISTRY[name]
+                              f"{', '.join(registry)}")
+    obj = registry[name]
     if isinstance(obj, str):
         mod, _, attr = obj.partition(":")
         obj = getattr(importlib.import_module(mod), attr)  # the package's own, by name
@@ -242,4 +264,10 @@ def make_python_controller(name: str, options: dict | None = None):
     return obj
 
 
-_REGISTRY = _registry()
+_REGISTRY: dict[str, object] = {}
+
+
+def _registered() -> dict[str, object]:
+    if not _REGISTRY:
+        _REGISTRY.update(_registry())
+    return _REGISTRY

@@ -117,6 +117,22 @@ def supervise(c, pm, cstate, t, y, tab):
     return v, mode, (float(MODE_SWING), stopped) + z
 
 
+def law_decides(c: np.ndarray, mode_state: float, stopped: float, t: float, y) -> bool:
+    """Whether :func:`supervise` will use the swing-up law's voltage at time ``t`` on the
+    measurement ``y``, from the controller state ``(mode_state, stopped)`` of the sample
+    before, or may hand back to it (``release > 0`` in balance): what a runner of a Python
+    controller asks before calling it (:mod:`furuta.control.external`).  The same tests, in
+    the same order, as :func:`supervise`."""
+    if stopped != 0.0 or (c[_C.arm_limit] > 0.0 and abs(y[0]) > c[_C.arm_limit]):
+        return False
+    bal = c[_C.balance]
+    if bal == BAL_ALWAYS or t < c[_C.kick_time]:
+        return False
+    if bal == BAL_LQR and c[_C.release] <= 0.0:
+        return mode_state != MODE_BALANCE and not abs(wrap(y[1] - np.pi)) < c[_C.catch]
+    return True
+
+
 @njit(**JIT)
 def control_step(c, cs, t, y, tab=None):
     """Array form of :func:`supervise`: controller state in ``cs`` (laid out as

@@ -23,7 +23,7 @@ import numpy as np
 from furuta.control.external import Held, python_law_of
 from furuta.control.feedback_linearization import controller_model
 from furuta.control.registry import build_controller, planned
-from furuta.control.supervisor import Supervisor, control_step, initial_cstate
+from furuta.control.supervisor import Supervisor, control_step, initial_cstate, law_decides
 from furuta.plant.dynamics import plant_array
 
 
@@ -105,7 +105,7 @@ class Expert:
             ``[volts / v_max]`` (``float64``: the environment scales it back to the volts).
         """
         t, y = self.env.time, np.array(self.env.measurement, dtype=float)
-        if self._held is not None and self._cs[1] == 0.0:  # until the stop has latched
+        if self._held is not None and law_decides(self._c, self._cs[0], self._cs[1], t, y):
             self._tab[0] = self._held(t, y.copy())
         v, self.mode = control_step(self._c, self._cs, t, y, self._tab)
         return np.array([v / self.v_max])

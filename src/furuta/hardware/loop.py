@@ -41,6 +41,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from furuta.constants import ARM_LIMIT, CATCH, QUBE_AMPLIFIER_LIMIT
+from furuta.control.gains import ControllerError
 from furuta.control.supervisor import MODE_STOPPED, MODE_SWING
 from furuta.hardware.device import FAULT_NAMES, RAD_PER_COUNT, HardwareError, HILFault, Qube
 from furuta.hardware.log import MODE_EXCITE, MODE_WAIT, Recorder, RunLog
@@ -150,10 +151,8 @@ class ControllerPolicy:
         self.release = max(float(release), self.catch)
         self.engaged = False
         self.sensors = closed_loop.sensors
-        # load the compiled per-sample function now, not at the first sample (numba loads a
-        # cached function on its first call: tens of milliseconds)
-        closed_loop.step_angles(0.0, 0.0, 0.0)
-        closed_loop.reset()
+        # load the compiled per-sample function now, not at the first sample
+        closed_loop.warm_up()
 
     def next_t(self, k: int) -> float:
         return self.cl.t
@@ -364,6 +363,8 @@ class Session:
                 f" ({guard.name}, a second signal)" if guard.name else "")
         except HILFault as exc:
             reason, detail = "hil_error", str(exc)
+        except ControllerError as exc:  # a Python controller failed: its one line
+            reason, detail = "error", str(exc)
         except BaseException as exc:  # an unexpected error: stop safely, then re-raise it
             reason, detail, error = "error", f"{type(exc).__name__}: {exc}", exc
         finally:

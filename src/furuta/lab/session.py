@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from furuta.control.gains import ControllerError
 from furuta.hardware.device import HardwareError
 from furuta.lab.hwrun import HwPlan, HwRun
 from furuta.lab.protocol import Message, ProtocolError, Settings, parse
@@ -252,7 +253,13 @@ class Client:
         if self.sim is not None and self.state == "running":
             sim = self.sim
             budget = max(1, int(WORK_PER_S / (10 + sim.plan.substeps) * dt))
-            sim.advance(sim.t + self.speed * dt, budget)
+            try:
+                sim.advance(sim.t + self.speed * dt, budget)
+            except ControllerError as exc:  # a Python controller failed: the run ends here
+                self.state = "ended"
+                await self.error(str(exc))
+                await self.send_state()
+                return
             await self._sim_frame(sim)
             if sim.done and self.sim is sim and self.state == "running":
                 self.state = "ended"

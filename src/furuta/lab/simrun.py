@@ -122,7 +122,7 @@ class SimRun:
         """Step samples while ``t < until``, at most ``budget`` of them; the number stepped."""
         loop, p, substeps = self.loop, self.p, self.plan.substeps
         t_log, x_log, v_log, mode_log = self.t_log, self.x_log, self.v_log, self.mode_log
-        met = loop._met  # noqa: SLF001 -- the loop's metrics take the divergence mark, as in simulate
+        met = loop.metrics_array()  # takes the divergence mark, as in simulate
         stepped = 0
         t, x, k = self.t, self.x, self.k
         while not self.done and stepped < budget and t < until:
@@ -149,7 +149,7 @@ class SimRun:
         return stepped
 
     def metrics(self) -> dict:
-        return metrics_dict(self.loop._met)  # noqa: SLF001 -- see advance
+        return metrics_dict(self.loop.metrics_array())
 
     def new_points(self) -> dict:
         """The samples logged since the last call, every ``stride``-th one, for the plots:

@@ -165,7 +165,11 @@ def simulate(
         n = sample_count(t_final, rate)
         if n < 1:
             raise InputError("t_final is shorter than one sample period")
-        steps, detail = run_steps(n, substeps, engine)
+        stepped = controller is not None and (not isinstance(controller, Supervisor)
+                                              or python_law_of(controller) is not None)
+        # a Python controller runs in the stepped loop: priced at its speed
+        steps, detail = run_steps(n, substeps, "python" if stepped and engine == "compiled"
+                                  else engine)
         check_work(steps, allow_long, limit=SINGLE_RUN_LIMIT, speed=SINGLE_RUN_SPEED,
                    detail=detail, lift=LIBRARY_LIFT)
     except InputTypeError as exc:

@@ -50,6 +50,7 @@ from furuta.control.supervisor import (
     N_CSTATE,
     Supervisor,
     initial_cstate,
+    law_decides,
 )
 from furuta.layout import Layout
 from furuta.plant.dynamics import plant_array
@@ -244,6 +245,7 @@ class ClosedLoop:
                 raise SimulationError(str(exc)) from None
             self._tab = np.zeros(1)
             self._y = np.zeros(4)
+        self._calls = True  # False while warming up: the Python controller is not called
         self.reset()
 
     def reset(self) -> None:
@@ -298,14 +300,28 @@ class ClosedLoop:
         return float(self._st[_A.v])
 
     def _step_python(self, t: float, x0: float, x1: float, x2: float, x3: float) -> float:
-        """A sample of a Python controller: measure, call it (until the stop), act."""
+        """A sample of a Python controller: measure, call it where the supervisor uses its
+        voltage (:func:`~furuta.control.supervisor.law_decides`), act."""
         st = self._st
-        measure_kernel(x0, x1, x2, x3, self._s, self.period, st, self._rng, self._y)
-        if st[_STOPPED] == 0.0:
-            self._tab[0] = self._held(t, self._y.copy())
+        y = self._y
+        measure_kernel(x0, x1, x2, x3, self._s, self.period, st, self._rng, y)
+        if self._calls and law_decides(self._c, st[_CS], st[_STOPPED], t, y):
+            self._tab[0] = self._held(t, y.copy())
         act_kernel(t, x0, x1, x2, x3, self.n_samples, self._plant, self._c, self._tab, self._s,
                    self.period, st, self._rng, self._ring, self._met, self._y)
         return float(st[_A.v])
+
+    def warm_up(self) -> None:
+        """Load the compiled per-sample functions now (one sample on a still pendulum, a Python
+        controller not called), then :meth:`reset`: the first real sample then costs what every
+        sample costs (numba loads a cached function on its first call: tens of milliseconds)."""
+        self._calls = False
+        try:
+            self.step(0.0, (0.0, 0.0, math.nan, math.nan) if self.sensors.filter
+                      else (0.0, 0.0, 0.0, 0.0))
+        finally:
+            self._calls = True
+        self.reset()
 
     def step_angles(self, t: float, theta: float, alpha: float) -> float:
         """Take one sample from the measured angles only, like an encoder reading.

@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 
 import furuta.plant.dynamics as dynamics
 from furuta.control.feedback_linearization import controller_model
-from furuta.control.registry import CONTROLLERS, build_controller, planned
+from furuta.control.registry import CONTROLLERS, build_controller, is_python, planned
 from furuta.control.supervisor import N_CSTATE, NO_TABLE, control_step
 from furuta.plant.dynamics import N_PLANT, plant_array, rk4_step
 from furuta.plant.linearize import derivative
@@ -117,8 +117,8 @@ def run_bench(*, quick: bool = False, batch: bool = True, progress: bool = True)
     y = np.array([0.1, 0.3, 0.2, -0.5])
     calls = {}
     for name in CONTROLLERS:
-        if planned(name):  # its call is timed with its plan (docs/tracking.md)
-            continue
+        if planned(name) or is_python(name):  # timed with its plan (docs/tracking.md); a
+            continue                           # Python controller is not a compiled call
         cc = build_controller(name, pm).pack(pm)
         cs = np.zeros(N_CSTATE)
         control_step(cc, cs, 1.0, y)

@@ -124,7 +124,7 @@ def policy_study(policy: Policy, label: str, *, n_samples: int = 200, seed: int 
         met = run_stepped(ctrl, samples, kind, sensors, t_final, say)
         metrics[kind] = met
         row = {"label": label, "controller": "python+lqr" if lqr else "python", "plant": kind,
-               "control_rate": control_rate, **summarize(met)}
+               "control_rate": ctrl.swing.controller.rate, **summarize(met)}
         rows.append(row)
         if progress:
             _say(f"  {kind:5s} {label:30s} success {row['success_rate']:6.1%} "
