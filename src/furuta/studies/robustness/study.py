@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from furuta.constants import ARM_LIMIT_DEG, DEFAULT_RATE
+from furuta.control.external import Held, python_law_of
 from furuta.control.registry import DEFAULT_GAINS, is_python
 from furuta.plant.dynamics import plant_array
 from furuta.plant.params import Params, get_preset
@@ -221,6 +222,10 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
     nominal = centre
     sensors = study_sensors()
     compiled = [sc for sc in controllers if not is_python(sc.name)]
+    python = {sc.label: sc.build(design or nominal) for sc in controllers if is_python(sc.name)}
+    for ctrl in python.values():  # each refuses the study's rates or sensors before any run
+        for r in np.unique(samples.rate):
+            Held(python_law_of(ctrl).controller, float(r), sensors)
     packed = [sc.pack(design or nominal) for sc in compiled]
     tables = [sc.tables(design or nominal, samples.rate, sensors) for sc in compiled]
     say(f"robustness: {len(samples)} samples x {len(controllers)} controllers x "
@@ -233,7 +238,7 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
     stepped = {}  # the Python controllers' rows: every sample stepped from Python
     for sc in controllers:
         if is_python(sc.name):
-            ctrl = sc.build(design or nominal)
+            ctrl = python[sc.label]
             for kind in plants:
                 tell = progress_lines(progress, f"{sc.label}, {kind} (stepped from Python)",
                                       len(samples), say)
