@@ -312,9 +312,12 @@ class ClosedLoop:
         return float(st[_A.v])
 
     def warm_up(self) -> None:
-        """Load the compiled per-sample functions now (one sample on a still pendulum, a Python
-        controller not called), then :meth:`reset`: the first real sample then costs what every
-        sample costs (numba loads a cached function on its first call: tens of milliseconds)."""
+        """Load the compiled per-sample functions now, then :meth:`reset`.
+
+        One sample on a still pendulum (a Python controller is not called), so that the first
+        real sample costs what every sample costs: numba loads a cached function on its first
+        call, tens of milliseconds.
+        """
         self._calls = False
         try:
             self.step(0.0, (0.0, 0.0, math.nan, math.nan) if self.sensors.filter
