@@ -41,7 +41,6 @@ import furuta
 from furuta.control.policy import PolicyController, save_policy, wrap
 from furuta.envs.history import HistoryVectorEnv
 from furuta.studies.robustness.policy import policy_study
-from furuta.studies.robustness.study import study_sensors
 
 EVAL_SEED = 10_000
 ROBUSTNESS_SEED = 1
@@ -89,19 +88,6 @@ def evaluate(predict, args, episodes: int) -> dict:
             "median_caught_at_s": float(np.median(caught)) if caught else None}
 
 
-def actor_layers(model) -> list:
-    """The deterministic actor of a SAC/TQC (tanh of the mean) or PPO (clipped mean) model as
-    (W, b) pairs."""
-    pol = model.policy
-    if hasattr(pol, "actor") and hasattr(pol.actor, "mu"):
-        mods = [m for m in pol.actor.latent_pi if hasattr(m, "weight")] + [pol.actor.mu]
-    else:
-        mods = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")]
-        mods.append(pol.action_net)
-    return [(m.weight.detach().cpu().numpy().copy(), m.bias.detach().cpu().numpy().copy())
-            for m in mods]
-
-
 class StudyPolicy:
     """A policy file as the study's callable; with ``balance="lqr"`` the hybrid ``policy+lqr``:
     the policy at its rate (held in between) until the measured pendulum is within ``catch``
@@ -139,70 +125,24 @@ def study(path, balance: str, n: int, plants, label: str) -> list:
 def train(args) -> int:
     try:
         import torch  # noqa: PLC0415  (the optional [rl] extra, only for training)
-        from stable_baselines3 import PPO, SAC  # noqa: PLC0415  (idem)
-        from stable_baselines3.common.callbacks import BaseCallback  # noqa: PLC0415  (idem)
-        from stable_baselines3.common.vec_env.base_vec_env import VecEnv  # noqa: PLC0415
         from sb3_contrib import TQC  # noqa: PLC0415  (idem)
+        from stable_baselines3 import SAC  # noqa: PLC0415  (idem)
+        from stable_baselines3.common.callbacks import BaseCallback  # noqa: PLC0415  (idem)
+
+        from furuta.envs.sb3_policy import HistorySB3VecEnv, actor_layers  # noqa: PLC0415  (idem)
     except ImportError as exc:
         raise SystemExit(f"training needs the rl extra: pip install 'furuta[rl]' ({exc})"
                          ) from None
     torch.set_num_threads(args.threads)
 
-    class SB3(VecEnv):
-        """:class:`HistoryVectorEnv` with stable-baselines3's VecEnv API."""
-
-        def __init__(self, env, seed):
-            self.env, self._seed = env, seed
-            super().__init__(env.num_envs, env.single_observation_space,
-                             env.single_action_space)
-
-        def reset(self):
-            obs, _ = self.env.reset(seed=self._seed)
-            self._seed = None
-            return obs
-
-        def step_async(self, actions):
-            self._a = actions
-
-        def step_wait(self):
-            obs, r, te, tr, info = self.env.step(self._a)
-            done = te | tr
-            infos = [{} for _ in range(self.num_envs)]
-            for i in np.flatnonzero(done):
-                infos[i] = {"terminal_observation": info["final_obs"][i],
-                            "TimeLimit.truncated": bool(tr[i] and not te[i])}
-            return obs, r.astype(np.float32), done, infos
-
-        def close(self):
-            pass
-
-        def get_attr(self, name, indices=None):
-            return [getattr(self.env, name)] * len(self._get_indices(indices))
-
-        def set_attr(self, name, value, indices=None):
-            setattr(self.env, name, value)
-
-        def env_method(self, name, *a, indices=None, **kw):
-            return [getattr(self.env, name)(*a, **kw)] * len(self._get_indices(indices))
-
-        def env_is_wrapped(self, wrapper_class, indices=None):
-            return [False] * len(self._get_indices(indices))
-
-    env = SB3(make_env(args, args.envs, args.t_final), args.seed)
+    env = HistorySB3VecEnv(make_env(args, args.envs, args.t_final), args.seed)
     net = list(args.net)
-    if args.algo in ("sac", "tqc"):
-        algo = SAC if args.algo == "sac" else TQC
-        model = algo("MlpPolicy", env, learning_rate=args.lr, buffer_size=args.steps,
-                     learning_starts=args.learning_starts, batch_size=args.batch_size,
-                     gamma=args.gamma, tau=0.005, train_freq=1,
-                     gradient_steps=max(1, round(args.gradient_steps * args.envs)),
-                     policy_kwargs={"net_arch": net}, seed=args.seed, device="cpu", verbose=0)
-    else:
-        model = PPO("MlpPolicy", env, learning_rate=args.lr, n_steps=args.ppo_n_steps,
-                    batch_size=args.batch_size, gamma=args.gamma, gae_lambda=0.95,
-                    n_epochs=args.ppo_epochs, ent_coef=0.0, clip_range=0.2,
-                    policy_kwargs={"net_arch": {"pi": net, "vf": net}, "log_std_init": -0.5},
-                    seed=args.seed, device="cpu", verbose=0)
+    algo = SAC if args.algo == "sac" else TQC
+    model = algo("MlpPolicy", env, learning_rate=args.lr, buffer_size=args.steps,
+                 learning_starts=args.learning_starts, batch_size=args.batch_size,
+                 gamma=args.gamma, tau=0.005, train_freq=1,
+                 gradient_steps=max(1, round(args.gradient_steps * args.envs)),
+                 policy_kwargs={"net_arch": net}, seed=args.seed, device="cpu", verbose=0)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -243,7 +183,7 @@ def train(args) -> int:
     model.save(out / "model.zip")
     record = {
         "command": "python examples/train_policy.py " + shlex.join(sys.argv[1:]),
-        "algorithm": {"sac": "SAC", "tqc": "TQC (sb3-contrib)", "ppo": "PPO"}[args.algo],
+        "algorithm": {"sac": "SAC", "tqc": "TQC (sb3-contrib)"}[args.algo],
         "seed": args.seed, "reward": args.reward, "randomize": list(args.randomize),
         "loop_rates": list(args.loop_rates), "fidelity": args.fidelity,
         "env_steps": int(model.num_timesteps), "exported_at_steps": best_steps,
@@ -280,7 +220,7 @@ def check_export(model, path, space) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--algo", choices=["sac", "tqc", "ppo"], default="sac")
+    ap.add_argument("--algo", choices=["sac", "tqc"], default="sac")
     ap.add_argument("--layout", choices=["history-v1", "filtered-v1"], default="history-v1")
     ap.add_argument("--balance", choices=["none", "lqr"], default="lqr")
     ap.add_argument("--steps", type=int, default=200_000)
@@ -299,8 +239,6 @@ def main(argv=None) -> int:
     ap.add_argument("--gamma", type=float, default=0.99)
     ap.add_argument("--learning-starts", type=int, default=5_000)
     ap.add_argument("--batch-size", type=int, default=256)
-    ap.add_argument("--ppo-n-steps", type=int, default=256)
-    ap.add_argument("--ppo-epochs", type=int, default=5)
     ap.add_argument("--eval-every", type=int, default=25_000)
     ap.add_argument("--eval-episodes", type=int, default=32)
     ap.add_argument("--stop-at", type=float, default=None,
