@@ -122,6 +122,17 @@ def study(path, balance: str, n: int, plants, label: str) -> list:
     return rows
 
 
+def study_record(rows: list) -> dict:
+    """The study's success per plant, as a policy file keeps it."""
+    return {"uncertainty": "measured", "seed": ROBUSTNESS_SEED, "sensors": "realistic",
+            "loop_rates": [500.0, 1000.0],
+            "plants": {r["plant"]: {"n": r["n"], "success_rate": r["success_rate"],
+                                    "ci95": r["ci95"],
+                                    "swing_up_time_median": r["swing_up_time"].get("median")
+                                    if isinstance(r["swing_up_time"], dict) else None}
+                       for r in rows}}
+
+
 def train(args) -> int:
     try:
         import torch  # noqa: PLC0415  (the optional [rl] extra, only for training)
@@ -165,7 +176,7 @@ def train(args) -> int:
             self.history.append(row)
             print(f"  {row['steps']:>8} steps {row['wall_s']:>7.1f} s  success "
                   f"{row['success']:.3f}  caught {row['caught']}/{row['episodes']}", flush=True)
-            if row["success"] > self.best:  # ties keep the earlier
+            if row["success"] >= self.best:  # ties keep the later (trained longer)
                 self.best, self.best_layers = row["success"], actor_layers(self.model)
                 self.best_steps = row["steps"]
             return not (args.stop_at is not None and row["success"] >= args.stop_at)
@@ -178,7 +189,7 @@ def train(args) -> int:
     wall = time.perf_counter() - t0
     final = evaluate(predict, args, args.eval_episodes)
     layers, best_steps = prog.best_layers, getattr(prog, "best_steps", None)
-    if layers is None or final["success"] > prog.best:
+    if layers is None or final["success"] >= prog.best:
         layers, best_steps = actor_layers(model), int(model.num_timesteps)
     model.save(out / "model.zip")
     record = {
@@ -191,18 +202,22 @@ def train(args) -> int:
         "eval": {"seeds_from": EVAL_SEED, "best": prog.best, "final": final},
         "history": prog.history,
     }
-    v_max = env.env.v_max
-    sensors = env.env.groups[0].base.config.sensors
-    save_policy(out / "policy.npz", layers, layout=args.layout, rate=args.rate, v_max=v_max,
-                sensors=sensors, balance=args.balance, obs_high=env.env.obs_high.tolist()
-                if args.layout == "filtered-v1" else None, record=record)
+    opts = dict(layout=args.layout, rate=args.rate, v_max=env.env.v_max,
+                sensors=env.env.groups[0].base.config.sensors, balance=args.balance,
+                obs_high=env.env.obs_high.tolist() if args.layout == "filtered-v1" else None)
+    save_policy(out / "policy.npz", layers, **opts, record=record)
     if args.check_torch:
         check_export(model, out / "policy.npz", env.env.single_observation_space)
-    summary = {k: v for k, v in record.items()}
+    summary = dict(record)
     print(json.dumps({k: v for k, v in summary.items() if k != "history"}, indent=1))
     if args.study:
-        summary["study"] = study(out / "policy.npz", args.balance, args.study, args.plants,
-                                 f"{args.algo} seed {args.seed}")
+        t1 = time.perf_counter()
+        rows = study(out / "policy.npz", args.balance, args.study, args.plants,
+                     f"{args.algo} seed {args.seed}")
+        summary["study"] = rows
+        summary["study_wall_s"] = round(time.perf_counter() - t1, 1)
+        record["study"] = study_record(rows)  # the success measured, kept in the file
+        save_policy(out / "policy.npz", layers, **opts, record=record)
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(f"wrote {out / 'policy.npz'} and {out / 'summary.json'}")
     return 0
@@ -240,7 +255,7 @@ def main(argv=None) -> int:
     ap.add_argument("--learning-starts", type=int, default=5_000)
     ap.add_argument("--batch-size", type=int, default=256)
     ap.add_argument("--eval-every", type=int, default=25_000)
-    ap.add_argument("--eval-episodes", type=int, default=32)
+    ap.add_argument("--eval-episodes", type=int, default=64)
     ap.add_argument("--stop-at", type=float, default=None,
                     help="stop at the first evaluation with this success")
     ap.add_argument("--threads", type=int, default=1)
@@ -250,6 +265,8 @@ def main(argv=None) -> int:
                     help="run the exported policy in the robustness study on N samples")
     ap.add_argument("--plants", nargs="+", default=["paper"], choices=["paper", "rigid"])
     ap.add_argument("--evaluate", metavar="FILE", help="only run FILE in the study (--study N)")
+    ap.add_argument("--write-record", action="store_true",
+                    help="with --evaluate: keep the study's success in the file's record")
     args = ap.parse_args(argv)
     if args.evaluate:
         from furuta.control.policy import load_policy  # noqa: PLC0415  (evaluation only)
@@ -258,6 +275,11 @@ def main(argv=None) -> int:
         rows = study(args.evaluate, pol.balance, args.study or 200, args.plants,
                      Path(args.evaluate).parent.name)
         print(json.dumps(rows, indent=1))
+        if args.write_record:  # the success measured, kept in the file
+            save_policy(args.evaluate, pol.layers, layout=pol.layout, rate=pol.rate,
+                        v_max=pol.v_max, sensors=pol.sensors, balance=pol.balance,
+                        obs_high=pol.obs_high,
+                        record={**pol.record, "study": study_record(rows)})
         return 0
     return train(args)
 
