@@ -14,6 +14,7 @@ import furuta.envs  # noqa: F401  (registers the environments)
 from furuta.control.policy import (
     LAYOUTS,
     SHIPPED,
+    SHIPPED_LQR,
     VEL_SCALE,
     History,
     PolicyController,
@@ -203,10 +204,12 @@ def test_the_wrapper_refuses_a_rate_that_does_not_divide():
         HistoryVectorEnv([(1, env_options(rate=250.0))], rate=100.0)
 
 
-def test_the_shipped_policy_loads_and_gives_finite_volts():
-    assert SHIPPED.is_file()
-    assert SHIPPED.stat().st_size < 300_000
-    ctrl = PolicyController()
+@pytest.mark.parametrize("path, balance", [(None, "none"), (SHIPPED_LQR, "lqr")])
+def test_the_shipped_policies_load_and_give_finite_volts(path, balance):
+    ctrl = PolicyController(path)
+    assert ctrl.path.is_file() and ctrl.path.parent == SHIPPED.parent
+    assert ctrl.path.stat().st_size < 300_000
+    assert ctrl.balance == balance
     assert ctrl.check_run(500.0, study_sensors()) is None
     rng = np.random.default_rng(0)
     ctrl.reset()
@@ -217,8 +220,9 @@ def test_the_shipped_policy_loads_and_gives_finite_volts():
         assert math.isfinite(v) and abs(v) <= ctrl.v_max
     rec = ctrl.policy.record
     for key in ("command", "algorithm", "seed", "reward", "randomize", "env_steps",
-                "train_wall_s"):
+                "train_wall_s", "study"):
         assert key in rec
+    assert rec["study"]["plants"]["paper"]["success_rate"] >= 0.95
 
 
 def test_numpy_forward_pass_equals_the_torch_actor(tmp_path):

@@ -62,8 +62,12 @@ LAYOUT_SENSORS = {
     "history-v1": ("counts", "delay", "noise_theta", "noise_alpha", "jitter"),
     "filtered-v1": SENSOR_FIELDS,
 }
-#: the shipped policy (package data)
-SHIPPED = Path(__file__).resolve().parent.parent / "data" / "policies" / "swingup.npz"
+#: the shipped policies (package data): one that swings up and balances by itself (the
+#: default of :class:`PolicyController`, for ``policy``), and one trained to hand over to the
+#: LQR within 0.2 rad of upright (``balance = "lqr"``, for ``policy+lqr``)
+POLICIES = Path(__file__).resolve().parent.parent / "data" / "policies"
+SHIPPED = POLICIES / "swingup.npz"
+SHIPPED_LQR = POLICIES / "swingup-lqr.npz"
 
 
 class PolicyFileError(ValueError):
