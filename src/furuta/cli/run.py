@@ -112,7 +112,8 @@ def validate_run(args) -> SimpleNamespace:
     host_params = params if not hardware else nominal.with_(deadband=0.0)
     try:
         cl = ClosedLoop(controller, params=host_params, plant=args.plant,
-                        sensors=host_sensors(sensors), rate=rate, seed=args.seed, n_samples=n)
+                        sensors=host_sensors(sensors), rate=rate, seed=args.seed, n_samples=n,
+                        run_sensors=sensors)
     except (SimulationError, ValueError) as exc:
         raise CLIError(str(exc)) from None
     return SimpleNamespace(params=params, sensors=sensors, limits=limits, signs=sgn, cl=cl,

@@ -53,7 +53,14 @@ from furuta.control.law import SwingLaw
 POLICY = "policy"
 
 #: the package's own Python controllers: name -> ``module:attribute`` (imported when built)
-BUILTIN: dict[str, str] = {}
+BUILTIN: dict[str, str] = {POLICY: "furuta.control.policy:PolicyController"}
+
+
+def shipped_policy(lqr: bool):
+    """The path of the shipped policy file of ``policy+lqr`` (``lqr``) or ``policy``."""
+    from furuta.control import policy  # numpy only, but its file is needed only here
+
+    return policy.SHIPPED_LQR if lqr else policy.SHIPPED
 
 
 def is_python_controller(obj) -> bool:

@@ -14,7 +14,13 @@ import math
 import numpy as np
 
 from furuta.control.constant import Constant
-from furuta.control.external import PythonLaw, make_python_controller, python_controllers
+from furuta.control.external import (
+    POLICY,
+    PythonLaw,
+    make_python_controller,
+    python_controllers,
+    shipped_policy,
+)
 from furuta.control.feedback_linearization import controller_model
 from furuta.control.gains import ControllerError, GainInfo, gains_of, markdown_table
 from furuta.control.laws import SWING_LAWS, law_named
@@ -241,6 +247,9 @@ def build_controller(name: str, model: np.ndarray | Params, *, lqr_q=DEFAULT_Q, 
     if options is not None and not is_python(name):
         raise ControllerError(f"{name} takes no options (only a Python controller does)")
     if is_python(name):
+        if swing_name == POLICY and (options or {}).get("path") is None:
+            # the shipped policy made for this structure: with the LQR catch, or on its own
+            options = {**(options or {}), "path": shipped_policy(bool(bal))}
         swing = PythonLaw(controller=make_python_controller(swing_name, options))
         balance = LQR.design(model, Q=lqr_q, R=LQRWeights(lqr_r=g["lqr_r"]).lqr_r) if bal else None
         return Supervisor(swing=swing, balance=balance, model=model,

@@ -189,6 +189,10 @@ class ClosedLoop:
         Seed of the noise and jitter.
     n_samples : int or None, default None
         The planned number of hold intervals.
+    run_sensors : Sensors or None, default None
+        The whole sensor chain of the run, when ``sensors`` is only its host part (on a QUBE:
+        the encoders quantize before this loop filters): what a Python controller's
+        ``check_run`` is shown (default: ``sensors``).
 
     Raises
     ------
@@ -207,7 +211,8 @@ class ClosedLoop:
 
     def __init__(self, controller: Supervisor, *, params: Params | None = None,
                  plant: str = "paper", sensors: Sensors = IDEAL, rate: float = DEFAULT_RATE,
-                 seed: int = 0, n_samples: int | None = None):
+                 seed: int = 0, n_samples: int | None = None,
+                 run_sensors: Sensors | None = None):
         if not isinstance(controller, Supervisor) or controller.model is None:
             raise SimulationError("ClosedLoop needs a Supervisor that carries its model "
                                   "(furuta.build_controller gives one)")
@@ -240,7 +245,8 @@ class ClosedLoop:
         self._held = None
         if law is not None:  # a Python controller: its voltage goes in through the input slot
             try:
-                self._held = Held(law.controller, self.rate, sensors)
+                self._held = Held(law.controller, self.rate,
+                                  sensors if run_sensors is None else run_sensors)
             except ValueError as exc:
                 raise SimulationError(str(exc)) from None
             self._tab = np.zeros(1)
