@@ -238,7 +238,7 @@ def main(argv=None) -> int:
     ap.add_argument("--algo", choices=["sac", "tqc"], default="sac")
     ap.add_argument("--layout", choices=["history-v1", "filtered-v1"], default="history-v1")
     ap.add_argument("--balance", choices=["none", "lqr"], default="lqr")
-    ap.add_argument("--steps", type=int, default=200_000)
+    ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--envs", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--randomize", nargs="+", default=["measured", "population"],
