@@ -266,3 +266,25 @@ def test_the_lab_runs_it_as_the_command_line_does(tmp_path):
     out = tmp_path / "ref.csv"
     assert main([*plan.command[1:], "--output", str(out)]) == 0
     assert run.csv() == out.read_bytes()
+
+
+# ---- the shipped learned policy, a Python controller of the package ---------------------------
+def test_the_shipped_policies_are_registered_and_run_with_their_sensors():
+    from furuta.control.policy import SHIPPED, SHIPPED_LQR  # the files, for their names
+
+    assert {"policy", "policy+lqr"} <= set(CONTROLLERS)
+    assert build_controller("policy", PM).swing.controller.path == SHIPPED
+    assert build_controller("policy+lqr", PM).swing.controller.path == SHIPPED_LQR
+    # without --fidelity it runs through the sensors it was trained with (realistic)
+    rc, out, err = _cli("simulate", "--controller", "policy+lqr", "--t-final", "3", "--json")
+    assert rc == 0, err
+    m = json.loads(out)
+    assert m["balanced"] and m["caught_at"] < 1.5
+    for argv, words in (
+        (("--controller", "policy+lqr", "--fidelity", "ideal"), "trained with sensors counts=2048"),
+        (("--controller", "policy", "--policy", str(SHIPPED_LQR)), "run it as policy+lqr"),
+        (("--controller", "policy", "--rate", "250"), "not a whole multiple of it"),
+        (("--controller", "policy", "--policy", "/nonexistent.npz"), "no such file"),
+    ):
+        rc, _, err = _cli("simulate", *argv, "--t-final", "1")
+        assert rc == 2 and words in err and err.count("\n") == 1, err

@@ -8,9 +8,10 @@ import math
 
 from furuta.cli.parsing import CLIError, given
 from furuta.constants import DEFAULT_RATE
-from furuta.control.external import POLICY
+from furuta.control.external import POLICY, shipped_policy
 from furuta.control.feedback_linearization import controller_model, fl_dp_params
 from furuta.control.gains import ControllerError
+from furuta.control.policy import load_policy
 from furuta.control.registry import GAINS, build_controller, is_python
 from furuta.plant.dynamics import UnknownPlantError, check_plant, plant_array
 from furuta.plant.params import ParameterError, get_preset
@@ -33,10 +34,27 @@ def param_changes(args) -> dict[str, float]:
     return changes
 
 
+def policy_fidelity(args) -> None:
+    """A learned policy (``--controller policy``, ``policy+lqr``) runs through the sensors it
+    was trained with unless ``--fidelity`` says otherwise: its file's fidelity becomes the
+    run's default (``realistic`` for the shipped policies)."""
+    name = getattr(args, "controller", None)
+    if not isinstance(name, str) or name.partition("+")[0] != POLICY or given(args, "fidelity"):
+        return
+    path = getattr(args, "policy", None) or shipped_policy(name.endswith("+lqr"))
+    try:
+        fidelity = load_policy(path).record.get("fidelity")
+    except (OSError, ValueError) as exc:
+        raise CLIError(f"--policy {path}: {exc}") from None
+    if fidelity in FIDELITY:
+        args.fidelity = fidelity
+
+
 def resolve_params(args):
     """Preset, fidelity, ``--set`` and ``--v-max`` -> (plant Params, sensors, nominal Params).
     A parameter's warnings (the thin-rod check) go through :mod:`warnings`; the command line
     prints each as one line once the command's checks have passed."""
+    policy_fidelity(args)
     changes = param_changes(args)
     if given(args, "preset") and given(args, "preset_file"):
         raise CLIError("--preset and --preset-file both choose the parameters: give one")

@@ -251,6 +251,10 @@ def build_controller(name: str, model: np.ndarray | Params, *, lqr_q=DEFAULT_Q, 
             # the shipped policy made for this structure: with the LQR catch, or on its own
             options = {**(options or {}), "path": shipped_policy(bool(bal))}
         swing = PythonLaw(controller=make_python_controller(swing_name, options))
+        if getattr(swing.controller, "balance", "none") == "lqr" and not bal:
+            raise ControllerError(f"{name}: the policy was trained to hand over to the LQR "
+                                  f"near upright and cannot balance by itself: run it as "
+                                  f"{swing_name}+lqr")
         balance = LQR.design(model, Q=lqr_q, R=LQRWeights(lqr_r=g["lqr_r"]).lqr_r) if bal else None
         return Supervisor(swing=swing, balance=balance, model=model,
                           **{i.field: g[i.key] for i in gains_of(Supervisor)})
