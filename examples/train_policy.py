@@ -20,16 +20,15 @@ Every ``--eval-every`` steps the deterministic policy runs ``--eval-episodes`` e
 held-out seeds (10 000 up, 10 s); the best evaluation's actor is kept.  At the end it is
 written as a policy file (``OUT/policy.npz``, :mod:`furuta.control.policy`: numpy weights and
 the training record) with ``OUT/summary.json``.  ``--study N`` then runs the exported file in
-the robustness study (:func:`furuta.studies.robustness.policy.policy_study`, N held-out
-samples of the measured set, seed 1, ``--plants``) with the same code that runs it
-everywhere: :class:`furuta.control.policy.PolicyController`.
+the robustness study (N held-out samples of the measured set, seed 1, ``--plants``) as the
+registered controller ``policy`` or ``policy+lqr`` with that file, inside the supervisor
+(:func:`furuta.studies.robustness.policy.run_policy`): the code that runs it everywhere.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import shlex
 import sys
 import time
@@ -38,9 +37,10 @@ from pathlib import Path
 import numpy as np
 
 import furuta
-from furuta.control.policy import PolicyController, save_policy, wrap
+from furuta.control.policy import PolicyController, save_policy
 from furuta.envs.history import HistoryVectorEnv
-from furuta.studies.robustness.policy import policy_study
+from furuta.studies.robustness.policy import run_policy
+from furuta.studies.robustness.study import study_sensors, summarize, uncertainty_set
 
 EVAL_SEED = 10_000
 ROBUSTNESS_SEED = 1
@@ -88,37 +88,21 @@ def evaluate(predict, args, episodes: int) -> dict:
             "median_caught_at_s": float(np.median(caught)) if caught else None}
 
 
-class StudyPolicy:
-    """A policy file as the study's callable; with ``balance="lqr"`` the hybrid ``policy+lqr``:
-    the policy at its rate (held in between) until the measured pendulum is within ``catch``
-    of upright, then the LQR at every loop sample (as the supervisor runs it)."""
-
-    def __init__(self, path, balance: str):
-        self.ctrl = PolicyController(path)
-        self.balance, self.K = balance, np.asarray(lqr_gain())
-        self.reset()
-
-    def reset(self) -> None:
-        self.ctrl.reset()
-        self.next_t, self.v, self.caught = 0.0, 0.0, False
-
-    def __call__(self, t: float, y) -> float:
-        if self.balance == "lqr":
-            e = wrap(y[1] - math.pi)
-            self.caught = self.caught or abs(e) < 0.2
-            if self.caught:
-                return float(-(self.K @ np.array([y[0], e, y[2], y[3]])))
-        if t >= self.next_t - 1e-9:
-            self.v = self.ctrl.step(t, y)
-            self.next_t += 1.0 / self.ctrl.rate
-        return self.v
-
-
 def study(path, balance: str, n: int, plants, label: str) -> list:
-    """The policy file's rows in the robustness study (measured set, seed 1)."""
-    pol = StudyPolicy(path, balance)
-    rows, _ = policy_study(pol, label, n_samples=n, seed=ROBUSTNESS_SEED,
-                           uncertainty="measured", plants=plants, control_rate=None)
+    """The policy file's rows in the robustness study (measured set, seed 1): the registered
+    controller ``policy`` (or ``policy+lqr`` for a file made for the LQR catch) with this file,
+    inside the supervisor, as ``furuta robustness --controller policy+lqr`` runs it."""
+    sample, centre, _ = uncertainty_set("measured")
+    samples = sample(n, ROBUSTNESS_SEED)
+    name = "policy+lqr" if balance == "lqr" else "policy"
+    pm = furuta.controller_model(furuta.plant_array(centre))
+    ctrl = furuta.build_controller(name, pm, options={"path": str(path)})
+    rows = []
+    for kind in plants:
+        met = run_policy(ctrl, samples, kind, study_sensors())
+        rows.append({"label": label, "controller": name, "plant": kind, **summarize(met)})
+        print(f"  {kind:5s} {label}: {rows[-1]['success_rate']:.1%}", file=sys.stderr,
+              flush=True)
     return rows
 
 
