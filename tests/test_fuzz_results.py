@@ -253,12 +253,15 @@ def test_the_damping_rule_is_what_the_options_change():
     built on the damping-compensating model runs differently (from hanging and near upright)."""
     import numpy as np
 
-    from furuta import build_controller, controller_model, get_preset, plant_array, simulate
-    from furuta.control.registry import CONTROLLERS, law_named, reads_damping
+    from furuta import IDEAL, build_controller, controller_model, get_preset, plant_array, simulate
+    from furuta.control.registry import CONTROLLERS, is_python, law_named, reads_damping
+    from furuta.sim.fidelity import apply_fidelity
 
     params = get_preset("qube-servo-2")
     p = plant_array(params)
     for name in CONTROLLERS:
+        # a learned policy runs only through the sensors it was trained with
+        sensors = apply_fidelity(params, "realistic")[1] if is_python(name) else IDEAL
         law = law_named(name.partition("+")[0])
         if name == "traj+lqr" or (law is not None and not law.__module__.startswith("furuta.")):
             continue  # traj+lqr is planned per run; a plugin's law says it itself
@@ -266,7 +269,8 @@ def test_the_damping_rule_is_what_the_options_change():
         b = build_controller(name, controller_model(p, compensate_damping=True))
         differs = False
         for x0 in ([0.0, 0.3, 0.0, 0.0], [0.0, np.pi - 0.1, 0.0, 0.0]):
-            ra, rb = (simulate(params=params, controller=c, x0=x0, t_final=0.3) for c in (a, b))
+            ra, rb = (simulate(params=params, controller=c, x0=x0, t_final=0.3, sensors=sensors)
+                      for c in (a, b))
             differs |= not np.array_equal(ra.x, rb.x)
         assert differs == reads_damping(name), name
 

@@ -49,7 +49,8 @@ def test_the_flat_gain_names_are_the_published_contract():
     assert DEFAULT_GAINS["arm_limit"] == math.radians(135.0)
     assert [c for c in CONTROLLERS if not c.startswith("toy")] == [
         "none", "tecs", "tecs+lqr", "astrom", "astrom+lqr", "quanser", "quanser+lqr",
-        "tecs-energy", "tecs-energy+lqr", "simurlacra", "simurlacra+lqr", "traj+lqr", "lqr"]
+        "tecs-energy", "tecs-energy+lqr", "simurlacra", "simurlacra+lqr", "traj+lqr", "policy",
+        "policy+lqr", "lqr"]
 
 
 def test_every_gain_is_documented_and_its_default_is_inside_its_bounds():
