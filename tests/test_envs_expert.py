@@ -82,3 +82,24 @@ def test_a_python_controller_is_an_expert_too():
     # a 100 Hz controller at 500 Hz: called at samples 0 and 5, its voltage held in between
     assert pd.calls == 2 and np.all(volts[:5] == volts[0]) and np.all(volts[5:] == volts[5])
     assert volts[0] == pytest.approx(1.0 - 2.0 * 0.2, abs=0.01)
+
+
+def test_the_shipped_policy_swings_up_the_virtual_qube_through_the_hardware_environment():
+    """``furuta/SwingUpHardware-v0`` on the virtual QUBE (fake clock): the policy, called at
+    100 Hz inside the 500 Hz loop with its LQR catch, swings up and balances."""
+    from furuta.hardware import FakeClock  # the hardware layer only here
+
+    env = gym.make("furuta/SwingUpHardware-v0", clock=FakeClock(), rate=RATE, t_final=3.0,
+                   fidelity="realistic")
+    expert = Expert(env, "policy+lqr")
+    obs, _ = env.reset(seed=0)
+    expert.reset()
+    modes = []
+    while True:
+        obs, _, terminated, truncated, info = env.step(expert(obs))
+        modes.append(expert.mode)
+        if terminated or truncated:
+            break
+    assert info["stop_reason"] == "t_final" and info["metrics"]["balanced"]
+    assert modes.index(MODE_BALANCE) < RATE  # caught within the first second
+    env.close()

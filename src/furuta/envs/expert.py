@@ -2,7 +2,8 @@
 
 For imitation learning (behaviour cloning, DAgger) and as a baseline beside a learned policy,
 any controller that ``furuta simulate`` runs -- a law with its LQR, the planned ``traj+lqr``,
-a Python controller -- acts in a single environment (``furuta/SwingUp-v0``, ``Balance-v0``):
+a Python controller -- acts in a single environment (``furuta/SwingUp-v0``, ``Balance-v0``, or
+``furuta/SwingUpHardware-v0`` on a QUBE):
 at each step it reads what the environment's sensors measured (:attr:`FurutaEnv.measurement`,
 the same sensor chain, filters and noise as the policy sees) at the sample's time
 (:attr:`FurutaEnv.time`), computes the supervisor's voltage with the compiled
@@ -78,7 +79,9 @@ class Expert:
         self.v_max = cfg.v_max
         self._c = controller.pack()
         law = python_law_of(controller)
-        self._held = None if law is None else Held(law.controller, cfg.rate, cfg.sensors)
+        # the whole chain the measurement passed (on a QUBE the encoders come before the host's)
+        sensors = getattr(self.env, "device_sensors", cfg.sensors)
+        self._held = None if law is None else Held(law.controller, cfg.rate, sensors)
         tab = controller.table(cfg.rate)
         self._tab = np.zeros(1) if self._held is not None else (tab if tab.size else None)
         self.reset()

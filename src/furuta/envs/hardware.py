@@ -37,7 +37,7 @@ from furuta.constants import ARM_LIMIT
 from furuta.control.supervisor import MODE_BALANCE, MODE_SWING
 from furuta.envs.config import EnvOptionError, make_config
 from furuta.envs.core import RENDER_MODES
-from furuta.envs.kernel import IO_ACT, IO_AD, IO_AL, IO_MODE, IO_TD, IO_TH, MEASURE, RESET
+from furuta.envs.kernel import IO_ACT, IO_AD, IO_AL, IO_MODE, IO_T, IO_TD, IO_TH, MEASURE, RESET
 from furuta.envs.lanes import Lanes
 from furuta.envs.render import Window, frame
 from furuta.hardware import HARDWARE, HardwareError, Limits, QubeHIL, Session, VirtualQube
@@ -354,6 +354,11 @@ class SwingUpHardwareEnv(gym.Env):
     def measurement(self) -> np.ndarray:
         """The last sample: encoder angles and the filter's velocities."""
         return self._lanes.measurement(0)
+
+    @property
+    def time(self) -> float:
+        """The time of the last sample [s] (0 at the reset)."""
+        return float(self._lanes.io[IO_T, 0])
 
     def render(self):
         if self.render_mode is None:
