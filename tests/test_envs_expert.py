@@ -36,10 +36,15 @@ def noise_seed(seed: int) -> int:
     return int(g.bit_generator.random_raw())
 
 
-@pytest.mark.parametrize("fidelity", ["ideal", "realistic"])
-def test_the_expert_is_its_controllers_simulate_run(fidelity):
-    env = gym.make("furuta/SwingUp-v0", rate=RATE, fidelity=fidelity, t_final=3.0,
-                   arm_limit=0.0)
+# noise, a filter and a delay line, but no encoder counts: a round-off of the action's scaling
+# could flip a count (where, depends on the last bits of the machine's arithmetic)
+NOISY = furuta.Sensors(filter=True, noise_theta=1e-3, noise_alpha=1e-3, delay=1)
+
+
+@pytest.mark.parametrize("chain", ["ideal", "noisy"])
+def test_the_expert_is_its_controllers_simulate_run(chain):
+    env = gym.make("furuta/SwingUp-v0", rate=RATE, t_final=3.0, arm_limit=0.0,
+                   **({"sensors": NOISY} if chain == "noisy" else {}))
     cfg = env.unwrapped.config
     expert = Expert(env, "tecs-energy+lqr")
     x0 = [0.0, 0.3, 0.0, 0.0]
@@ -48,15 +53,11 @@ def test_the_expert_is_its_controllers_simulate_run(fidelity):
     ref = furuta.simulate(params=cfg.params, controller=expert.controller, x0=x0, t_final=3.0,
                           rate=RATE, substeps=cfg.substeps, sensors=cfg.sensors,
                           seed=noise_seed(4))
-    # the action is volts / v_max, scaled back by the environment: equal to round-off, and
-    # through the swing-up and the catch (at 1.23 s here) also with the encoders' counts, where
-    # a round-off can later flip a count during the balance
-    m = n if fidelity == "ideal" else int(2.0 * RATE)
-    np.testing.assert_allclose(volts[:m], ref.voltage[:m], rtol=0, atol=1e-6)
-    np.testing.assert_allclose(states[:m], ref.x[:m], rtol=0, atol=1e-6)
+    # the action is volts / v_max, scaled back by the environment: equal to round-off
+    np.testing.assert_allclose(volts, ref.voltage[:n], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(states, ref.x, rtol=0, atol=1e-6)
     caught = ref.metrics["caught_at"]
-    assert caught is not None and caught < 2.0 and modes.index(MODE_BALANCE) == round(
-        caught * RATE)
+    assert caught is not None and modes.index(MODE_BALANCE) == round(caught * RATE)
 
 
 def test_a_planned_controller_is_refused_by_name_and_runs_when_planned():

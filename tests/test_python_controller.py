@@ -246,7 +246,7 @@ def test_a_plugin_cannot_take_a_name_or_pass_a_law_for_a_controller(tmp_path):
         "from furuta.control.law import SwingLaw\n"
         "class Broken(SwingLaw):\n    name = 'broken'\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
-    for spec, words in (("clash:Tecs", "is named 'tecs', which is taken"),
+    for spec, words in (("clash:Tecs", "named 'tecs' takes the name of a compiled law"),
                         ("clash:Broken", "is neither a swing-up law")):
         env["FURUTA_CONTROLLER_PLUGINS"] = spec
         r = subprocess.run([sys.executable, "-c", "import furuta.control.registry"], env=env,

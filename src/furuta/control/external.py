@@ -225,13 +225,10 @@ def python_law_of(controller) -> PythonLaw | None:
 
 
 def _registry() -> dict[str, object]:
-    from furuta.control.laws import SWING_LAWS  # laws imports this module: read when asked
-
-    taken = {law.name for law in SWING_LAWS if law.name} | {"lqr"}
     out: dict[str, object] = dict(BUILTIN)
     for obj in controller_plugins(python=True):
         name = str(obj.name)
-        if name in taken or name in out or "+" in name or not name.strip():
+        if name in out or "+" in name or not name.strip():
             raise ImportError(f"furuta: the Python controller plugin {obj!r} is named {name!r}, "
                               "which is taken or not a name (no '+'): give it a name of its own")
         out[name] = obj

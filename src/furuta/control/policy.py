@@ -27,7 +27,8 @@ The observation is built by one function, :func:`observe`, used both by
 
 At the first call after :meth:`PolicyController.reset` the history holds that measurement
 only: both velocities are 0, both past actions 0 (the training wrapper starts its episodes the
-same way).  This module is pure numpy: no torch, Gymnasium or stable-baselines3.
+same way).  This module needs numpy and the plant's compiled sine (the environments' own): no
+torch, Gymnasium or stable-baselines3.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from furuta._io import atomic_write
+from furuta.plant.dynamics import sincos_array
 from furuta.plant.dynamics import wrap as _wrap_compiled
 
 #: the angle wrap of the compiled code, its numpy body (no compilation for a Python call)
@@ -84,8 +86,9 @@ def observe(layout: str, angles: np.ndarray, actions: np.ndarray, rate: float,
     first; ``rate``: the control rate [Hz]; for ``filtered-v1`` ``measured`` (``(..., 4)``, the
     whole measurement) and ``obs_high`` (the bounds of its 6 numbers)."""
     angles = np.asarray(angles, dtype=np.float64)
-    th, al = angles[..., 0, 0], angles[..., 0, 1]
-    head = [np.cos(th), np.sin(th), np.cos(al), np.sin(al)]
+    s_th, c_th = _sincos(angles[..., 0, 0])
+    s_al, c_al = _sincos(angles[..., 0, 1])
+    head = [c_th, s_th, c_al, s_al]
     if layout == "history-v1":
         vel = []
         for k in range(LAYOUTS[layout][1] - 1):
@@ -104,6 +107,14 @@ def observe(layout: str, angles: np.ndarray, actions: np.ndarray, rate: float,
         raise PolicyFileError(f"unknown observation layout {layout!r}; this version builds "
                               f"{', '.join(LAYOUTS)}")
     return obs.astype(np.float32)
+
+
+def _sincos(x) -> tuple[np.ndarray, np.ndarray]:
+    """``(sin x, cos x)`` of the compiled code (:func:`furuta.plant.dynamics.sincos`, what the
+    environments' observation uses), in the shape of ``x``."""
+    a = np.asarray(x, dtype=np.float64)
+    s, c = sincos_array(np.ascontiguousarray(a).ravel())
+    return s.reshape(a.shape), c.reshape(a.shape)
 
 
 class History:

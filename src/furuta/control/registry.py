@@ -58,6 +58,9 @@ def _names() -> tuple[str, ...]:
         if law.with_lqr:
             out.append(law.name + "+lqr")
     for name in python_controllers():
+        if name in out or name + "+lqr" in out or name == "lqr":
+            raise ImportError(f"furuta: the Python controller plugin named {name!r} takes the "
+                              "name of a compiled law: give it a name of its own")
         out += [name, name + "+lqr"]
     return (*out, "lqr")
 

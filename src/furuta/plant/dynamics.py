@@ -160,6 +160,18 @@ def sincos(x):
     return sn, cs
 
 
+@njit(**JIT)
+def sincos_array(x):
+    """:func:`sincos` of every element of the 1-D float64 array ``x``: ``(sin x, cos x)`` as two
+    arrays, the compiled code's numbers for a numpy caller (a learned policy's observation,
+    :mod:`furuta.control.policy`, is the environments' to the bit)."""
+    s = np.empty(x.size)
+    c = np.empty(x.size)
+    for i in range(x.size):
+        s[i], c[i] = sincos(x[i])
+    return s, c
+
+
 @njit(**JIT_LEAF)
 def wrap(a):
     """Wrap an angle to [-pi, pi).

@@ -165,11 +165,10 @@ def simulate(
         n = sample_count(t_final, rate)
         if n < 1:
             raise InputError("t_final is shorter than one sample period")
-        stepped = controller is not None and (not isinstance(controller, Supervisor)
-                                              or python_law_of(controller) is not None)
-        # a Python controller runs in the stepped loop: priced at its speed
-        steps, detail = run_steps(n, substeps, "python" if stepped and engine == "compiled"
-                                  else engine)
+        if engine == "compiled" and controller is not None and (
+                not isinstance(controller, Supervisor) or python_law_of(controller) is not None):
+            engine = "python"  # the compiled loop cannot call Python: the stepped one, same numbers
+        steps, detail = run_steps(n, substeps, engine)
         check_work(steps, allow_long, limit=SINGLE_RUN_LIMIT, speed=SINGLE_RUN_SPEED,
                    detail=detail, lift=LIBRARY_LIFT)
     except InputTypeError as exc:
@@ -204,8 +203,6 @@ def simulate(
                                     arm_limit=0.0, model=pm)
         except ValueError as exc:
             raise SimulationError(str(exc)) from None
-    if python_law_of(controller) is not None and engine == "compiled":
-        engine = "python"  # the compiled loop cannot call Python: the stepped one, same numbers
     if engine == "compiled":
         c = controller.pack(pm)
         tab = controller.table(rate)
@@ -222,17 +219,13 @@ def simulate(
     settings = {
         "plant": plant, "controller_plant": controller_plant, "rate": rate, "t_final": t_final,
         "substeps": int(substeps), "engine": engine, "x0": x0.tolist(), "seed": seed,
-        "sensors": sensors.__dict__, "controller": _describe(controller),
+        "sensors": sensors.__dict__, "controller": controller.describe(),
         "params": params.as_dict(),
         "controller_params": (controller_params or params).as_dict(),
         "compensate_damping": compensate_damping,
     }
     return Result(t=out_t[:m], x=out_x[:m], voltage=out_v[:m], mode=out_mode[:m],
                   metrics=metrics_dict(met), settings=settings, params=params, plant=p)
-
-
-def _describe(controller: Supervisor) -> dict:
-    return controller.describe()
 
 
 def stepped_metrics(controller: Supervisor, *, params: Params, plant: str, x0, t_final: float,

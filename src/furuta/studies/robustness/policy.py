@@ -31,7 +31,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from furuta.constants import CATCH
-from furuta.control.external import Held, PythonLaw, is_python_controller, python_law_of
+from furuta.control.external import PythonLaw, is_python_controller
 from furuta.control.feedback_linearization import controller_model
 from furuta.control.lqr import LQR
 from furuta.control.supervisor import Supervisor
@@ -39,7 +39,7 @@ from furuta.plant.dynamics import plant_array
 from furuta.plant.params import Params, get_preset
 from furuta.plant.uncertainty.v1 import NOMINAL_PRESET, T_FINAL, UncertaintySet
 from furuta.sim.sensors import Sensors
-from furuta.studies.robustness.stepped import progress_lines, run_stepped
+from furuta.studies.robustness.stepped import check_stepped, progress_lines, run_stepped
 from furuta.studies.robustness.study import (
     DEFAULT_UNCERTAINTY,
     study_sensors,
@@ -90,9 +90,6 @@ def run_policy(policy: Policy | Supervisor, samples: UncertaintySet, plant: str,
     else:
         ctrl = supervised(policy, nominal or get_preset(NOMINAL_PRESET),
                           control_rate=control_rate, catch=catch)
-    law = python_law_of(ctrl)
-    for r in np.unique(samples.rate) if law is not None else ():
-        Held(law.controller, float(r), sensors)  # every rate checked before the first run
     return run_stepped(ctrl, samples, plant, sensors, t_final, progress)
 
 
@@ -116,8 +113,7 @@ def policy_study(policy: Policy, label: str, *, n_samples: int = 200, seed: int 
     ctrl = supervised(policy, centre, control_rate=control_rate, catch=catch, lqr=lqr)
     samples = sample(int(n_samples), seed)
     sensors = study_sensors()
-    for r in np.unique(samples.rate):  # every rate checked before the first run
-        Held(ctrl.swing.controller, float(r), sensors)
+    check_stepped(ctrl, samples.rate, sensors)  # before the first plant's runs
     rows, metrics = [], {}
     for kind in plants:
         say = progress_lines(progress, f"{label}, {kind}", len(samples), _say)

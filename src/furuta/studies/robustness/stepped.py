@@ -17,6 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from furuta.control.external import Held, python_law_of
 from furuta.control.supervisor import Supervisor
 from furuta.plant.uncertainty.v1 import T_FINAL, UncertaintySet
 from furuta.sim.metrics import N_MET
@@ -24,12 +25,22 @@ from furuta.sim.sensors import Sensors
 from furuta.sim.single import stepped_metrics
 
 
+def check_stepped(controller: Supervisor, rates, sensors: Sensors) -> None:
+    """Let a Python controller refuse the sample ``rates`` or the ``sensors`` before any run
+    (its ``check_run`` and rate, :class:`~furuta.control.external.Held`; a ControllerError)."""
+    law = python_law_of(controller)
+    for r in np.unique(rates) if law is not None else ():
+        Held(law.controller, float(r), sensors)
+
+
 def run_stepped(controller: Supervisor, samples: UncertaintySet, plant: str, sensors: Sensors,
                 t_final: float = T_FINAL, progress: Callable[[int], None] | None = None
                 ) -> np.ndarray:
     """Raw metrics ``(len(samples), N_MET)`` of ``controller`` (a Supervisor carrying its
     model) on every sample of ``samples`` on the ``plant`` structure (``"paper"`` or
-    ``"rigid"``), one run stepped from Python each; ``progress(i)`` after run ``i``."""
+    ``"rigid"``), one run stepped from Python each (every rate checked first,
+    :func:`check_stepped`); ``progress(i)`` after run ``i``."""
+    check_stepped(controller, samples.rate, sensors)
     met = np.empty((len(samples), N_MET))
     for i in range(len(samples)):
         met[i] = stepped_metrics(controller, params=samples.params[i], plant=plant,

@@ -11,7 +11,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from furuta.constants import ARM_LIMIT_DEG, DEFAULT_RATE
-from furuta.control.external import Held, python_law_of
 from furuta.control.registry import DEFAULT_GAINS, is_python
 from furuta.plant.dynamics import plant_array
 from furuta.plant.params import Params, get_preset
@@ -48,7 +47,7 @@ from furuta.sim.metrics import (
 from furuta.sim.sensors import IDEAL, QUBE, Sensors
 from furuta.studies.robustness.bound import ratio_to_bound, sample_bounds
 from furuta.studies.robustness.controllers import StudyController, study_controllers
-from furuta.studies.robustness.stepped import progress_lines, run_stepped
+from furuta.studies.robustness.stepped import check_stepped, progress_lines, run_stepped
 
 
 def study_sensors() -> Sensors:
@@ -224,8 +223,7 @@ def run_study(n_samples: int = 200, seed: int = 0, plants: Sequence[str] = ("pap
     compiled = [sc for sc in controllers if not is_python(sc.name)]
     python = {sc.label: sc.build(design or nominal) for sc in controllers if is_python(sc.name)}
     for ctrl in python.values():  # each refuses the study's rates or sensors before any run
-        for r in np.unique(samples.rate):
-            Held(python_law_of(ctrl).controller, float(r), sensors)
+        check_stepped(ctrl, samples.rate, sensors)
     packed = [sc.pack(design or nominal) for sc in compiled]
     tables = [sc.tables(design or nominal, samples.rate, sensors) for sc in compiled]
     say(f"robustness: {len(samples)} samples x {len(controllers)} controllers x "
